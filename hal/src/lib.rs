@@ -1,0 +1,5 @@
+//! Hardware seams of hrc-guard and their real drivers. Today it holds the clock every stage stamps
+//! its data with; cameras and stop outputs join as their issues land.
+#![deny(missing_docs)]
+
+pub mod clock;
