@@ -2,4 +2,10 @@
 //! tests share one code path. The data flow is DESIGN.md's: pose2d -> fusion -> activity -> safety.
 #![deny(missing_docs)]
 
+pub mod cli;
+pub mod eval;
+pub mod fusion;
+pub mod io;
+pub mod rng;
+pub mod sim;
 pub mod skeleton;

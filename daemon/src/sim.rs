@@ -1,0 +1,132 @@
+//! The rig simulator: ground-truth 3D joints -> per-camera 2D detections, seeded, with exactly the
+//! knobs the evaluation names: Gaussian pixel noise, dropout, uniform outliers. Joints outside the
+//! image or behind the camera are missing. Also the basis of later training data.
+//!
+//! Per joint in view, in this order: dropped with probability `dropout`; else replaced by a
+//! uniformly random pixel of the image with probability `outliers`; else the true projection plus
+//! N(0, noise_px^2) per coordinate. The confidence is uniform in [0.5, 1] for inliers and outliers
+//! alike, because a real detector's wrong answers are often confident.
+
+use calibration::Camera;
+use nalgebra::Point3;
+
+use crate::rng::Rng;
+use crate::skeleton::{EMPTY_POSE2D, Keypoint2D, NUM_JOINTS, Pose2D};
+
+/// The simulator's knobs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SimConfig {
+    /// Gaussian noise, sigma per image coordinate, px.
+    pub noise_px: f64,
+    /// Probability that a joint in view is missing.
+    pub dropout: f64,
+    /// Probability that a joint in view is replaced by a uniformly random pixel.
+    pub outliers: f64,
+    /// Seed.
+    pub seed: u64,
+}
+
+/// A seeded detection simulator.
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    cfg: SimConfig,
+    rng: Rng,
+}
+
+impl Simulator {
+    /// A simulator; equal configs give equal detections for equal calls.
+    pub fn new(cfg: SimConfig) -> Self {
+        Simulator { cfg, rng: Rng::new(cfg.seed ^ 0x5EED_0F_D37EC7) }
+    }
+
+    /// What a detector in `camera` reports for a person whose true joints are `truth` (metres).
+    pub fn detect(&mut self, camera: &Camera, truth: &[Option<[f64; 3]>; NUM_JOINTS]) -> Pose2D {
+        let mut out = EMPTY_POSE2D;
+        for (slot, joint) in out.iter_mut().zip(truth) {
+            let Some(p) = joint else { continue };
+            let Some(px) = camera.project(&Point3::from(*p)) else { continue };
+            if !camera.in_image(&px) {
+                continue;
+            }
+            // Draw every number for every joint in view, whatever the outcome, so one knob does
+            // not shift the random stream of the others.
+            let (drop, outlier) = (self.rng.uniform(), self.rng.uniform());
+            let (ux, uy) = (self.rng.uniform(), self.rng.uniform());
+            let (nx, ny) = (self.rng.normal(), self.rng.normal());
+            let confidence = self.rng.uniform_in(0.5, 1.0);
+            if drop < self.cfg.dropout {
+                continue;
+            }
+            let (x, y) = if outlier < self.cfg.outliers {
+                (ux * camera.width_px as f64, uy * camera.height_px as f64)
+            } else {
+                (px.x + self.cfg.noise_px * nx, px.y + self.cfg.noise_px * ny)
+            };
+            *slot = Some(Keypoint2D { x_px: x, y_px: y, confidence });
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use calibration::{Distortion, Intrinsics};
+    use nalgebra::Vector3;
+
+    fn cam() -> Camera {
+        Camera::new(
+            "c",
+            (640, 480),
+            Intrinsics { fx: 500.0, fy: 500.0, cx: 320.0, cy: 240.0 },
+            Distortion::default(),
+            Vector3::zeros(),
+            Vector3::new(0.0, 0.0, 3.0),
+        )
+    }
+
+    fn truth() -> [Option<[f64; 3]>; NUM_JOINTS] {
+        let mut t = [None; NUM_JOINTS];
+        for (i, s) in t.iter_mut().enumerate() {
+            *s = Some([0.05 * i as f64 - 0.3, 0.02 * i as f64 - 0.1, 0.0]);
+        }
+        t[14] = Some([0.0, 0.0, -5.0]); // behind the camera
+        t[13] = Some([10.0, 0.0, 0.0]); // outside the image
+        t
+    }
+
+    #[test]
+    fn knobs_do_what_they_say() {
+        let c = cam();
+        let t = truth();
+        let (mut missing, mut far, mut total, mut sq) = (0, 0, 0, 0.0);
+        let mut s = Simulator::new(SimConfig { noise_px: 2.0, dropout: 0.2, outliers: 0.1, seed: 3 });
+        for _ in 0..2000 {
+            let d = s.detect(&c, &t);
+            assert!(d[13].is_none() && d[14].is_none());
+            for (j, k) in d.iter().take(13).enumerate() {
+                total += 1;
+                let Some(k) = k else {
+                    missing += 1;
+                    continue;
+                };
+                let p = c.project(&Point3::from(t[j].unwrap())).unwrap();
+                let e2 = (k.x_px - p.x).powi(2) + (k.y_px - p.y).powi(2);
+                if e2 > 20.0 * 20.0 {
+                    far += 1
+                } else {
+                    sq += e2
+                }
+                assert!((0.5..=1.0).contains(&k.confidence));
+            }
+        }
+        let (m, f) = (missing as f64 / total as f64, far as f64 / (total - missing) as f64);
+        assert!((m - 0.2).abs() < 0.02, "dropout {m}");
+        assert!((f - 0.1).abs() < 0.02, "outliers {f}");
+        let rms = (sq / ((total - missing - far) as f64) / 2.0).sqrt();
+        assert!((rms - 2.0).abs() < 0.1, "noise {rms}");
+        let mut a = Simulator::new(SimConfig { noise_px: 2.0, dropout: 0.2, outliers: 0.1, seed: 3 });
+        let mut b = Simulator::new(SimConfig { noise_px: 2.0, dropout: 0.2, outliers: 0.1, seed: 3 });
+        assert_eq!(a.detect(&c, &t), b.detect(&c, &t));
+    }
+}
