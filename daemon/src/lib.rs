@@ -6,6 +6,7 @@ pub mod cli;
 pub mod eval;
 pub mod fusion;
 pub mod io;
+pub mod report;
 pub mod rng;
 pub mod sim;
 pub mod skeleton;

@@ -2,6 +2,7 @@
 //! JSON document on stdout; logs go to stderr. Errors are reported once, at this edge, with
 //! their chain of causes.
 
+mod demo;
 mod eval;
 
 use clap::{Parser, Subcommand};
@@ -22,6 +23,8 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// The main job on the bundled real 4-camera recording: fusion into 3D, a summary and an HTML report.
+    Demo(demo::DemoArgs),
     /// Measure the fusion methods (simulated on ground truth, or on a real recording).
     #[command(subcommand)]
     Eval(eval::EvalCommand),
@@ -39,6 +42,7 @@ pub fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let result = match cli.command {
+        Command::Demo(a) => demo::run(a),
         Command::Eval(c) => eval::run(c),
     };
     match result {

@@ -19,6 +19,9 @@ use crate::skeleton::{NUM_JOINTS, Pose2D};
 pub struct MethodResult {
     /// Per scored joint, the 3D error in mm.
     pub errors_mm: Vec<f64>,
+    /// The same, over the joints that at least two cameras reported in that frame (the joints a
+    /// triangulation can estimate at all).
+    pub errors_2plus_views_mm: Vec<f64>,
     /// Visible ground-truth joints the method gave no estimate for.
     pub joints_missed: usize,
     /// Time per person-frame (all views fused and the estimate read), µs.
@@ -32,6 +35,8 @@ impl MethodResult {
             "mpjpe_mean_mm": num(mean(&self.errors_mm)),
             "mpjpe_median_mm": num(median(&self.errors_mm)),
             "joints_scored": self.errors_mm.len(),
+            "mpjpe_mean_mm_2plus_views": num(mean(&self.errors_2plus_views_mm)),
+            "joints_scored_2plus_views": self.errors_2plus_views_mm.len(),
             "joints_missed": self.joints_missed,
             "us_per_frame": num(mean(&self.micros)),
         })
@@ -73,18 +78,8 @@ pub fn run(
                         Some(e) => {
                             let d = (0..3).map(|k| (e.position_m[k] - gt[k]).powi(2)).sum::<f64>().sqrt();
                             result.errors_mm.push(d * 1000.0);
-                            if std::env::var("HRC_DEBUG").is_ok() && d > 0.02 {
-                                eprintln!(
-                                    "{} f{} body{} j{} err {:.1} mm std {:.1} conf {:.2} views {}",
-                                    m.name(),
-                                    frame.frame,
-                                    id,
-                                    j,
-                                    d * 1000.0,
-                                    e.std_max_m() * 1000.0,
-                                    e.confidence,
-                                    detections.iter().filter(|p| p[j].is_some()).count()
-                                );
+                            if detections.iter().filter(|p| p[j].is_some()).count() >= 2 {
+                                result.errors_2plus_views_mm.push(d * 1000.0);
                             }
                         }
                         None => result.joints_missed += 1,

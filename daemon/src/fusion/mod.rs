@@ -59,6 +59,8 @@ pub struct FusionConfig {
     pub max_jump_speed_m_s: f64,
     /// Slack on that jump, m.
     pub jump_margin_m: f64,
+    /// Farthest a joint may start from the median of the person's other joints, m.
+    pub max_body_extent_m: f64,
     /// Views at most this old are triangulated together, ms.
     pub observation_window_ms: f64,
     /// A joint with no agreeing view for this long is lost (reported missing), ms.
@@ -92,6 +94,7 @@ impl Default for FusionConfig {
             max_speed_m_s: 3.0,
             max_jump_speed_m_s: 5.0,
             jump_margin_m: 0.05,
+            max_body_extent_m: 1.5,
             observation_window_ms: 20.0,
             lost_after_ms: 500.0,
             reinit_after_rejections: 1,

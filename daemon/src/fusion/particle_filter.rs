@@ -180,6 +180,9 @@ impl ParticleFilter {
         let window_ns = (self.cfg.observation_window_ms * 1e6) as u64;
         let (views, _) = self.cache.views(&self.rig, j, now_ns, window_ns);
         let Some(tri) = dlt_robust(&views, &self.cfg.init) else { return false };
+        if !self.near_the_body(j, &tri.point.coords) {
+            return false;
+        }
         let Some(cov) = covariance(&views, tri.mask, &tri.point, self.cfg.sigma_px) else { return false };
         // Start wider than the triangulation's own covariance: the views may be a few ms apart.
         let cov = cov * 2.0 + Matrix3::identity() * (self.cfg.init_floor_m * self.cfg.init_floor_m);
@@ -201,6 +204,32 @@ impl ParticleFilter {
         jc.reject_history = 0;
         jc.check_pending = false;
         true
+    }
+
+    /// Whether a candidate position for joint `j` lies within the body's reach of the person's
+    /// other tracked joints (their per-axis median), so that a consistent pair of outliers metres
+    /// away cannot start a joint. True while fewer than three other joints are tracked.
+    fn near_the_body(&self, j: usize, p: &Vector3<f64>) -> bool {
+        let mut axes = [[0.0; NUM_JOINTS]; 3];
+        let mut n = 0;
+        for (k, jc) in self.joints.iter().enumerate() {
+            if k != j && jc.alive {
+                for a in 0..3 {
+                    axes[a][n] = jc.mean[a];
+                }
+                n += 1;
+            }
+        }
+        if n < 3 {
+            return true;
+        }
+        let mut centre = Vector3::zeros();
+        for a in 0..3 {
+            let v = &mut axes[a][..n];
+            v.sort_by(f64::total_cmp);
+            centre[a] = v[n / 2];
+        }
+        (p - centre).norm() <= self.cfg.max_body_extent_m
     }
 
     /// The views disagree with the cloud: the joint moved faster than the motion model allows, or

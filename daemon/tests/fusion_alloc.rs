@@ -1,0 +1,105 @@
+//! The fusion hot path allocates nothing after start-up: a counting global allocator watches the
+//! particle filter fuse real-geometry frame sets (Panoptic rig, simulated detections with noise,
+//! dropout and outliers, so every branch — init, weighting, resampling, re-initialisation, loss —
+//! runs) and must see zero allocations on this thread once the filter is built.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use calibration::RigSource;
+use hrc_guard::fusion::{Fusion, FusionConfig, ParticleFilter};
+use hrc_guard::io::panoptic_gt;
+use hrc_guard::sim::{SimConfig, Simulator};
+use hrc_guard::skeleton::{EMPTY_POSE2D, Pose2D};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    // const-initialised: reading it never allocates, so the allocator may consult it.
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
+// SAFETY: every call is forwarded unchanged to the system allocator; the wrapper only counts,
+// through an atomic and a const thread-local that never allocate.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if COUNTING.with(Cell::get) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: the caller's contract for `alloc` is passed on as is.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: `ptr` came from `System.alloc` with this layout (see `alloc`).
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if COUNTING.with(Cell::get) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: as for `alloc` and `dealloc`.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn counted<T>(f: impl FnOnce() -> T) -> (T, usize) {
+    ALLOCATIONS.store(0, Ordering::Relaxed);
+    COUNTING.with(|c| c.set(true));
+    let out = f();
+    COUNTING.with(|c| c.set(false));
+    (out, ALLOCATIONS.load(Ordering::Relaxed))
+}
+
+const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/panoptic-band1");
+
+#[test]
+fn the_counter_sees_an_allocation() {
+    let (v, n) = counted(|| vec![1u8; 64]);
+    assert_eq!(v.len(), 64);
+    assert!(n >= 1, "the counting allocator must see a Vec allocation");
+}
+
+#[test]
+fn particle_filter_updates_allocate_nothing_after_start_up() {
+    let rig = RigSource::Panoptic(format!("{DATA}/calibration_160906_band1_hd.json").into()).load().unwrap();
+    let rig = rig.select(&["00_03", "00_06", "00_12", "00_23"]).unwrap();
+    let frames = panoptic_gt::read_dir(format!("{DATA}/hdPose3d_stage1_coco19").as_ref()).unwrap();
+    let mut sim = Simulator::new(SimConfig { noise_px: 3.0, dropout: 0.3, outliers: 0.15, seed: 9 });
+    // Frame sets prepared up front; a gap of empty frames makes joints get lost and restart.
+    let mut sets: Vec<(u64, Vec<Pose2D>)> = Vec::new();
+    for (i, f) in frames.iter().chain(frames.iter().rev()).enumerate() {
+        let t = i as u64 * 33_366_700;
+        let truth = &f.bodies[0].1;
+        let views = if (18..36).contains(&i) {
+            vec![EMPTY_POSE2D; 4]
+        } else {
+            rig.cameras.iter().map(|c| sim.detect(c, truth)).collect()
+        };
+        sets.push((t, views));
+    }
+    let mut pf = ParticleFilter::new(&rig, FusionConfig::default());
+    // Warm-up: the first frame set starts every joint.
+    for (cam, pose) in sets[0].1.iter().enumerate() {
+        pf.update(cam, sets[0].0, pose);
+    }
+    let (estimates, allocations) = counted(|| {
+        let (mut joints, mut lost_frames) = (0, 0);
+        for (t, views) in &sets[1..] {
+            for (cam, pose) in views.iter().enumerate() {
+                pf.update(cam, *t, pose);
+            }
+            let n = pf.estimate().joints.iter().filter(|j| j.is_some()).count();
+            joints += n;
+            lost_frames += usize::from(n == 0);
+        }
+        (joints, lost_frames)
+    });
+    assert!(estimates.0 > 100, "the filter must actually track ({} joint estimates)", estimates.0);
+    assert!(estimates.1 > 0, "the gap must make the joints lost, so restarts are exercised too");
+    assert_eq!(allocations, 0, "the fusion hot path allocated {allocations} times");
+}
