@@ -30,11 +30,14 @@ fn config_check_reads_a_file_and_reports_missing_ones() {
     assert!(matches!(config_check(&missing), Err(ConfigError::Io { .. })));
 }
 
+/// An edit of the config text.
+type Edit = dyn Fn(&str) -> String;
+
 #[test]
 fn mistakes_name_the_key_and_the_problem() {
     let base = config_text("");
     // (what is wrong, edit of the test config, text the error must contain)
-    let cases: &[(&str, &dyn Fn(&str) -> String, &str)] = &[
+    let cases: &[(&str, &Edit, &str)] = &[
         ("typo in a key", &|s| s.replace("reach_m = 1.0", "reach_n = 1.0"), "reach_n"),
         ("missing key", &|s| s.replace("stop_time_ms = 300", ""), "stop_time_ms"),
         ("negative reach", &|s| s.replace("reach_m = 1.0", "reach_m = -1.0"), "`robot.reach_m`: must be > 0"),
