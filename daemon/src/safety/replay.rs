@@ -1,12 +1,13 @@
 //! Replay: a recording (one person's fused poses with activity, health and robot state per frame)
 //! through a fresh engine, reduced to its state transitions; and scenario files, which place zones
-//! on top of a base config and list the transitions a recording must produce.
+//! (and any other config section) over a base config and list the transitions a recording must
+//! produce.
 //!
 //! Scenario file (TOML):
 //! ```toml
 //! description = "walker approaches the robot and leaves"
 //! config_file = "../../../../systemd/hrc-guard.toml" # relative to the scenario file
-//! # Any config section given here replaces the base's, except `zones`, which is appended to.
+//! # Any config section given here replaces the base's whole (`zones` included).
 //! [[zones]]
 //! name = "bench"
 //! kind = "stop"
@@ -91,7 +92,7 @@ pub struct Expected {
 pub struct Scenario {
     /// What it shows.
     pub description: String,
-    /// Base config with the scenario's sections and zones applied, validated.
+    /// Base config with the scenario's sections in place of the base's, validated.
     pub config: SafetyConfig,
     /// Expected transitions, in order.
     pub expect: Vec<Expected>,
@@ -132,15 +133,9 @@ impl Scenario {
         let base_file = base_path.display().to_string();
         let base_text = std::fs::read_to_string(&base_path).map_err(io(&base_file))?;
         let mut base: toml::Table = base_text.parse().map_err(parse(&base_file))?;
-        for (key, value) in table {
-            if key == "zones"
-                && let (toml::Value::Array(extra), Some(toml::Value::Array(zones))) = (&value, base.get_mut("zones"))
-            {
-                zones.extend(extra.iter().cloned());
-                continue;
-            }
-            base.insert(key, value);
-        }
+        // Whole sections replace the base's: a scenario states its zones completely, so no zone of
+        // the site config (an approach zone, say) changes the expected transitions unseen.
+        base.extend(table);
         let config = SafetyConfig::from_table(base, &format!("{file} over {base_file}"))?;
         Ok(Scenario { description, config, expect })
     }
