@@ -136,6 +136,29 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    /// Arbitrary timestamp sequences (steps back, stalls, bursts) with cameras freezing and
+    /// thawing never panic, and every step back in time is a STOP for a clock jump.
+    #[test]
+    fn timestamps_going_back_are_stop_and_never_panic(
+        steps in proptest::collection::vec((-100_000_000i64..300_000_000, any::<bool>()), 1..60),
+    ) {
+        let mut rig = Rig::start(config(""));
+        let mut t = rig.t_ns;
+        for (dt, frozen) in steps {
+            let back = dt < 0;
+            t = t.saturating_add_signed(dt);
+            rig.health.cameras[0].frozen = frozen;
+            let d = rig.step_at(t, &[]);
+            if back {
+                prop_assert_eq!(d.cause, Some(Cause::Fault(hrc_guard::safety::Fault::ClockJump)));
+            }
+        }
+    }
+}
+
 #[test]
 fn the_bound_is_tight_enough_to_matter() {
     // Guard against a vacuous property: a standing person just inside the bound is a STOP, just

@@ -162,7 +162,7 @@ impl FaultMonitor {
             if age_ms > f.camera_stale_ms {
                 return Some(Fault::CameraStale { camera: i as u8, age_ms });
             }
-            if self.frozen_since_ns[i].is_some_and(|s| ms(now - s) >= f.camera_frozen_ms) {
+            if self.frozen_since_ns[i].is_some_and(|s| ms(now.saturating_sub(s)) >= f.camera_frozen_ms) {
                 return Some(Fault::CameraFrozen { camera: i as u8 });
             }
         }
