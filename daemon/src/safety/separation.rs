@@ -47,6 +47,7 @@ pub struct SpTerms {
 
 impl SpTerms {
     /// S_p, m.
+    #[inline]
     pub fn total_m(&self) -> f64 {
         self.s_h_m + self.s_r_m + self.s_s_m + self.c_m + self.z_d_m + self.z_r_m
     }
@@ -76,6 +77,7 @@ impl SpContext {
 
 /// S_p for one joint: `speed_mps` its tracked speed, `z_d_m` its uncertainty term, `extra_c_m` the
 /// person's activity margin.
+#[inline]
 pub fn protective_distance(
     sep: &SeparationConfig,
     ctx: &SpContext,
@@ -105,6 +107,7 @@ pub fn protective_distance(
 }
 
 /// Z_d for a joint whose direction to the hazard is `towards` (`None`: inside the hazard).
+#[inline]
 pub fn z_d(sep: &SeparationConfig, joint: &Joint3D, towards: Option<[f64; 3]>) -> f64 {
     let sigma = match towards {
         Some(u) => {
@@ -199,6 +202,7 @@ impl SpeedTracker {
     }
 
     /// The joint's speed for person `id` as of the last update, m/s (0 when untracked).
+    #[inline]
     pub fn speed_mps(&self, id: u32, joint: usize) -> f64 {
         self.tracks.iter().find(|t| t.id == Some(id)).map_or(0.0, |t| t.speed_mps[joint])
     }

@@ -62,6 +62,7 @@ pub struct Zone {
 
 impl Shape {
     /// The point of the zone closest to `p` (`p` itself when inside).
+    #[inline]
     pub fn closest_point(&self, p: [f64; 3]) -> [f64; 3] {
         match *self {
             Shape::Box { min_m, max_m } => {
@@ -78,6 +79,7 @@ impl Shape {
 
     /// Euclidean distance from `p` to the zone, m (0 inside), and the unit direction from `p`
     /// towards the zone (`None` inside, where there is no direction).
+    #[inline]
     pub fn distance(&self, p: [f64; 3]) -> (f64, Option<[f64; 3]>) {
         let q = self.closest_point(p);
         let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
