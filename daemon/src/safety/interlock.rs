@@ -131,3 +131,45 @@ impl Interlock {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::safety::faults::Fault;
+
+    const MS: u64 = 1_000_000;
+
+    fn cfg() -> InterlockConfig {
+        InterlockConfig {
+            restart: ResetMode::Auto,
+            fault_restart: ResetMode::Manual,
+            clear_time_ms: 100.0,
+            warn_hold_ms: 50.0,
+        }
+    }
+
+    #[test]
+    fn a_fault_anywhere_in_a_stop_episode_makes_it_manual() {
+        let mut il = Interlock::default();
+        let fault = Cause::Fault(Fault::ModelMissing);
+        il.step(&cfg(), 0, Level::Stop(fault), Level::Stop(fault), false);
+        // A person-caused stop follows the fault within the same episode: still manual.
+        il.step(&cfg(), MS, Level::Stop(Cause::PowerUp), Level::Stop(Cause::PowerUp), false);
+        for t in 2..1000 {
+            let (state, _, hold) = il.step(&cfg(), t * MS, Level::Run, Level::Run, false);
+            assert_eq!((state, hold), (State::Stop, Hold::ManualReset));
+        }
+        assert_eq!(il.step(&cfg(), 1000 * MS, Level::Run, Level::Run, true).0, State::Run);
+    }
+
+    #[test]
+    fn release_goes_to_warn_when_still_in_its_band_and_stop_is_immediate() {
+        let mut il = Interlock::default();
+        let warn = Cause::PowerUp;
+        il.step(&cfg(), 0, Level::Run, Level::Warn(warn), false);
+        let (state, _, hold) = il.step(&cfg(), 100 * MS, Level::Run, Level::Warn(warn), false);
+        assert_eq!((state, hold), (State::Warn, Hold::Hysteresis));
+        let (state, cause, hold) = il.step(&cfg(), 101 * MS, Level::Stop(warn), Level::Stop(warn), false);
+        assert_eq!((state, cause, hold), (State::Stop, Some(warn), Hold::None));
+    }
+}
