@@ -8,5 +8,6 @@ pub mod fusion;
 pub mod io;
 pub mod report;
 pub mod rng;
+pub mod safety;
 pub mod sim;
 pub mod skeleton;
