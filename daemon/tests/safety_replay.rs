@@ -1,13 +1,19 @@
 //! Replay through scenario files: a synthetic walker against its shipped scenario, a scenario that
-//! expects the wrong thing is reported, and (when ../shared/datasets is present) the Pose2Sim demo
-//! recording's triangulated poses against data/scenarios/pose2sim_balancing.toml.
+//! expects the wrong thing is reported, and the bundled Pose2Sim demo recording against
+//! data/scenarios/pose2sim_balancing.toml: once with Pose2Sim's own triangulation, once with
+//! hrc-guard's particle-filter fusion of the same detections.
 
 mod safety_common;
 
 use std::path::{Path, PathBuf};
 
+use calibration::RigSource;
+use hrc_guard::eval::real::Recording;
+use hrc_guard::fusion::{Fusion, FusionConfig, ParticleFilter};
+use hrc_guard::io::openpose;
+use hrc_guard::io::trc::{self, TrcAxes};
 use hrc_guard::safety::{ActivityEstimate, ConfigError, ReplayFrame, RobotState, Scenario, StageHealth, replay};
-use hrc_guard::skeleton::{Joint, Joint3D, NUM_JOINTS, Pose3D};
+use hrc_guard::skeleton::{Joint3D, NUM_JOINTS, Pose3D};
 
 fn repo(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(rel)
@@ -84,64 +90,65 @@ fn scenario_errors_name_the_key() {
     }
 }
 
-/// Minimal reader of Pose2Sim's TRC (tab-separated, Y-up, metres) onto the 15 joints; the lead's
-/// importer is the product's reader, this one only feeds the scenario test.
-fn read_trc(path: &Path) -> Vec<Pose3D> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let lines: Vec<&str> = text.lines().collect();
-    let names: Vec<&str> = lines[3].split('\t').skip(2).filter(|s| !s.is_empty()).collect();
-    let rate_hz: f64 = lines[2].split('\t').next().unwrap().parse().unwrap();
-    let source = |j: Joint| match j {
-        Joint::Nose => "Nose",
-        Joint::LShoulder => "LShoulder",
-        Joint::RShoulder => "RShoulder",
-        Joint::LElbow => "LElbow",
-        Joint::RElbow => "RElbow",
-        Joint::LWrist => "LWrist",
-        Joint::RWrist => "RWrist",
-        Joint::LHip => "LHip",
-        Joint::RHip => "RHip",
-        Joint::LKnee => "LKnee",
-        Joint::RKnee => "RKnee",
-        Joint::LAnkle => "LAnkle",
-        Joint::RAnkle => "RAnkle",
-        Joint::LFoot => "LBigToe",
-        Joint::RFoot => "RBigToe",
-    };
-    lines[5..]
+/// Pose2Sim's own triangulation of the bundled recording, read by the product's TRC importer,
+/// with a 2 cm standard deviation per axis (the TRC carries none), timestamps from 1 s.
+fn trc_poses() -> Vec<Pose3D> {
+    let seq = trc::read(&repo("data/pose2sim-demo/pose-3d/S00_P00_T01_BalancingTrial_0-100.trc"), TrcAxes::Pose2SimYUp)
+        .unwrap();
+    let cov = [[4e-4, 0.0, 0.0], [0.0, 4e-4, 0.0], [0.0, 0.0, 4e-4]];
+    seq.frames
         .iter()
-        .filter(|l| !l.trim().is_empty())
         .enumerate()
-        .map(|(k, l)| {
-            let v: Vec<f64> = l.split('\t').skip(2).map(|x| x.parse().unwrap_or(f64::NAN)).collect();
-            let mut pose = Pose3D::empty(1_000_000_000 + (k as f64 / rate_hz * 1e9) as u64);
-            for (j, slot) in Joint::ALL.iter().zip(pose.joints.iter_mut()) {
-                let i = names.iter().position(|n| *n == source(*j)).unwrap();
-                let (x, y, z) = (v[3 * i], v[3 * i + 1], v[3 * i + 2]);
-                if x.is_finite() && y.is_finite() && z.is_finite() {
-                    // TRC (X, Y, Z) Y-up is the calibration's world (Z, X, Y), Z up.
-                    let cov = [[4e-4, 0.0, 0.0], [0.0, 4e-4, 0.0], [0.0, 0.0, 4e-4]];
-                    *slot = Some(Joint3D { position_m: [z, x, y], covariance_m2: cov, confidence: 0.9 });
-                }
+        .map(|(k, (_, _, joints))| {
+            let mut pose = Pose3D::empty(1_000_000_000 + (k as f64 / seq.rate_hz * 1e9) as u64);
+            for (slot, j) in pose.joints.iter_mut().zip(joints) {
+                *slot = j.map(|p| Joint3D { position_m: p, covariance_m2: cov, confidence: 0.9 });
             }
             pose
         })
         .collect()
 }
 
-#[test]
-fn pose2sim_demo_balancing_trial() {
-    let trc = repo("../shared/datasets/pose2sim-demo/balancing-trial/pose-3d/S00_P00_T01_BalancingTrial_0-100.trc");
-    if !trc.exists() {
-        eprintln!("SKIPPED: {} is absent (../shared/datasets not present)", trc.display());
-        return;
-    }
+/// hrc-guard's own particle-filter fusion of the bundled recording's detections, timestamps from 1 s.
+fn fused_poses() -> Vec<Pose3D> {
+    let data = repo("data/pose2sim-demo");
+    let rig = RigSource::Pose2Sim(data.join("calibration/Calib_qualisys.toml")).load().unwrap();
+    let cams = openpose::read_cameras(&data.join("pose-associated"), None).unwrap();
+    let rec = Recording::align(&rig, &cams, &data).unwrap();
+    let mut pf = ParticleFilter::new(&rig, FusionConfig::default());
+    rec.poses
+        .iter()
+        .enumerate()
+        .map(|(k, views)| {
+            let t = 1_000_000_000 + (k as f64 / 60.0 * 1e9) as u64;
+            for ((cam, _), pose) in rec.cameras.iter().zip(views) {
+                pf.update(*cam, t, pose);
+            }
+            pf.estimate()
+        })
+        .collect()
+}
+
+fn check_demo_scenario(poses: &[Pose3D]) {
     let scenario = Scenario::load(&repo("data/scenarios/pose2sim_balancing.toml")).unwrap();
-    let poses = read_trc(&trc);
-    assert_eq!((poses.len(), poses[0].joints.iter().flatten().count()), (100, NUM_JOINTS));
     let frames = poses
         .iter()
         .map(|p| (*p, ActivityEstimate::UNKNOWN, StageHealth::healthy(4, p.timestamp_ns, 60.0), RobotState::default()));
     let transitions = replay(scenario.config.clone(), frames);
     scenario.check(&transitions, 1_000_000_000).unwrap();
+}
+
+#[test]
+fn pose2sim_demo_balancing_trial_from_the_reference() {
+    let poses = trc_poses();
+    assert_eq!((poses.len(), poses[0].joints.iter().flatten().count()), (100, NUM_JOINTS));
+    check_demo_scenario(&poses);
+}
+
+#[test]
+fn pose2sim_demo_balancing_trial_from_our_fusion() {
+    let poses = fused_poses();
+    assert_eq!(poses.len(), 100);
+    assert!(poses[10..].iter().all(|p| p.joints.iter().flatten().count() >= 13), "the fusion tracks the participant");
+    check_demo_scenario(&poses);
 }

@@ -13,9 +13,12 @@ use crate::eval::{mean, median, real};
 use crate::fusion::FusionConfig;
 use crate::io::{openpose, trc};
 use crate::report;
+use crate::safety::{ActivityEstimate, RobotState, Scenario, StageHealth, replay};
 
 /// Where the bundled recording lives in the source tree.
 pub const BUNDLED_DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/pose2sim-demo");
+/// The safety scenario placed on the bundled recording (a keep-out box beside the participant).
+pub const BUNDLED_SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/scenarios/pose2sim_balancing.toml");
 
 /// Options of `demo`.
 #[derive(Debug, Args)]
@@ -26,6 +29,9 @@ pub struct DemoArgs {
     /// Where to write the report (report.html).
     #[arg(long, default_value = "demo-report")]
     pub out: PathBuf,
+    /// Safety scenario (zones, robot, expected transitions) replayed on the fused poses.
+    #[arg(long, default_value = BUNDLED_SCENARIO)]
+    pub scenario: PathBuf,
     /// Frame rate of the recording, Hz.
     #[arg(long, default_value_t = 60.0)]
     pub fps: f64,
@@ -56,6 +62,32 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let doc = real::report(&rig, &rec, &runs, Some(&reference));
     let pf = runs.iter().find(|r| r.name == "particle_filter").context("no particle filter run")?;
     let track = real::positions(pf);
+
+    // Safety: the fused poses through the engine, with the scenario's zones; activity is
+    // "unknown" until the activity stage lands.
+    let scenario =
+        Scenario::load(&a.scenario).with_context(|| format!("{}: the demo's safety scenario", a.scenario.display()))?;
+    let frames = pf.poses.iter().map(|p| {
+        (
+            *p,
+            ActivityEstimate::UNKNOWN,
+            StageHealth::healthy(rec.cameras.len(), p.timestamp_ns, 1000.0 / a.fps),
+            RobotState::default(),
+        )
+    });
+    let transitions = replay(scenario.config.clone(), frames);
+    let t0 = pf.poses.first().map(|p| p.timestamp_ns).unwrap_or(0);
+    let safety_lines: Vec<String> = transitions
+        .iter()
+        .map(|t| {
+            let why = t.cause.map(|c| c.describe(&scenario.config)).unwrap_or_else(|| "area clear".into());
+            format!("{:.2} s {:?} -> {:?} ({why})", (t.timestamp_ns - t0) as f64 * 1e-9, t.from, t.to)
+        })
+        .collect();
+    let expected = match scenario.check(&transitions, t0) {
+        Ok(()) => "as the scenario expects".to_owned(),
+        Err(e) => format!("NOT as the scenario expects: {e}"),
+    };
 
     let stds: Vec<f64> =
         pf.poses.iter().flat_map(|p| p.joints.iter().flatten().map(|j| j.std_max_m() * 1000.0)).collect();
@@ -88,7 +120,10 @@ pub fn run(a: DemoArgs) -> Result<()> {
         ("joint confidence, mean".into(), format!("{:.2}", mean(&confs))),
         ("fusion time per frame, mean".into(), format!("{} us", f1(&m["us_per_frame"]))),
         ("activity".into(), "not yet (activity issue)".into()),
-        ("safety state".into(), "not yet (safety issue)".into()),
+        (
+            "safety transitions".into(),
+            format!("{} ({expected}); scenario: {}", safety_lines.join("; "), scenario.description),
+        ),
     ];
     std::fs::create_dir_all(&a.out).with_context(|| format!("{}: cannot create the report folder", a.out.display()))?;
     let mid = rec.frame_numbers.len() / 2;
@@ -107,6 +142,8 @@ pub fn run(a: DemoArgs) -> Result<()> {
         let mut doc = doc;
         doc["report"] = serde_json::Value::String(out_file.display().to_string());
         doc["particle_filter_std_max_median_mm"] = crate::eval::num(median(&stds));
+        doc["safety_transitions"] = serde_json::json!(safety_lines);
+        doc["safety_as_expected"] = serde_json::Value::Bool(!expected.starts_with("NOT"));
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
         println!("hrc-guard demo: real 4-camera recording fused into 3D");

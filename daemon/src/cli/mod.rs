@@ -2,6 +2,7 @@
 //! JSON document on stdout; logs go to stderr. Errors are reported once, at this edge, with
 //! their chain of causes.
 
+mod config_cmd;
 mod demo;
 mod eval;
 
@@ -23,6 +24,9 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Check a config file.
+    #[command(subcommand)]
+    Config(config_cmd::ConfigCommand),
     /// The main job on the bundled real 4-camera recording: fusion into 3D, a summary and an HTML report.
     Demo(demo::DemoArgs),
     /// Measure the fusion methods (simulated on ground truth, or on a real recording).
@@ -42,6 +46,7 @@ pub fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let result = match cli.command {
+        Command::Config(c) => config_cmd::run(c),
         Command::Demo(a) => demo::run(a),
         Command::Eval(c) => eval::run(c),
     };
