@@ -36,7 +36,7 @@ pub struct Simulator {
 impl Simulator {
     /// A simulator; equal configs give equal detections for equal calls.
     pub fn new(cfg: SimConfig) -> Self {
-        Simulator { cfg, rng: Rng::new(cfg.seed ^ 0x5EED_0F_D37EC7) }
+        Simulator { cfg, rng: Rng::new(cfg.seed ^ 0x5EED_0FD3_7EC7) }
     }
 
     /// What a detector in `camera` reports for a person whose true joints are `truth` (metres).

@@ -124,6 +124,9 @@ pub type Pose2D = [Option<Keypoint2D>; NUM_JOINTS];
 /// The empty 2D pose (no joint detected).
 pub const EMPTY_POSE2D: Pose2D = [None; NUM_JOINTS];
 
+/// Joint positions in metres (world frame), `None` where missing: ground truth and references.
+pub type Positions = [Option<[f64; 3]>; NUM_JOINTS];
+
 /// One fused joint in the world frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Joint3D {

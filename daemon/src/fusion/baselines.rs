@@ -76,7 +76,7 @@ impl Fusion for DltFusion {
                     None => continue,
                 },
             };
-            let cov = covariance(&views, mask, &point, self.sigma_px).unwrap_or_else(|| nalgebra::Matrix3::identity());
+            let cov = covariance(&views, mask, &point, self.sigma_px).unwrap_or_else(nalgebra::Matrix3::identity);
             let (mut sum, mut n) = (0.0, 0usize);
             for (_, v) in views.iter().enumerate().filter(|(i, _)| mask & (1 << i) != 0) {
                 sum += v.confidence;

@@ -214,8 +214,8 @@ impl ParticleFilter {
         let mut n = 0;
         for (k, jc) in self.joints.iter().enumerate() {
             if k != j && jc.alive {
-                for a in 0..3 {
-                    axes[a][n] = jc.mean[a];
+                for (axis, x) in axes.iter_mut().zip(jc.mean.iter()) {
+                    axis[n] = *x;
                 }
                 n += 1;
             }

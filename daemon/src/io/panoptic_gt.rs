@@ -38,7 +38,7 @@ pub const MIN_VISIBLE_CONFIDENCE: f64 = 0.1;
 pub const HD_FPS: f64 = 29.97;
 
 /// One ground-truth 3D pose: joint positions in metres, `None` where not visible.
-pub type GtPose = [Option<[f64; 3]>; NUM_JOINTS];
+pub type GtPose = crate::skeleton::Positions;
 
 /// One ground-truth frame.
 #[derive(Debug, Clone, PartialEq)]

@@ -9,7 +9,7 @@
 use std::path::Path;
 
 use super::{DataError, read_text};
-use crate::skeleton::NUM_JOINTS;
+use crate::skeleton::{NUM_JOINTS, Positions};
 
 /// Marker names for each of the 15 joints, in joint order.
 pub const MARKER_NAMES: [&str; NUM_JOINTS] = [
@@ -45,7 +45,7 @@ pub struct TrcSequence {
     /// Frame rate from the header, Hz.
     pub rate_hz: f64,
     /// (frame number, time s, joints in metres) per data line.
-    pub frames: Vec<(u64, f64, [Option<[f64; 3]>; NUM_JOINTS])>,
+    pub frames: Vec<(u64, f64, Positions)>,
 }
 
 /// Reads a TRC file.
