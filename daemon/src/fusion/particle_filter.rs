@@ -102,6 +102,8 @@ pub struct ParticleFilter {
     rng: Rng,
     normals: NormalTable,
     now_ns: Option<u64>,
+    /// Consecutive frames dropped as older than the filter's time.
+    late_frames: u32,
     image_area_px: Vec<f64>,
 }
 
@@ -120,6 +122,7 @@ impl ParticleFilter {
             image_area_px: rig.cameras.iter().map(|c| (c.width_px as f64 * c.height_px as f64).max(1.0)).collect(),
             rig: rig.clone(),
             now_ns: None,
+            late_frames: 0,
             cfg,
         }
     }
@@ -388,17 +391,28 @@ impl Fusion for ParticleFilter {
     }
 
     fn update(&mut self, camera: usize, timestamp_ns: u64, pose: &Pose2D) {
+        if camera >= self.rig.cameras.len() {
+            return; // not a camera of this rig: nothing to weigh it with
+        }
         let now = match self.now_ns {
             // A frame older than the filter's time is applied at the filter's time if it is
-            // recent enough, else dropped: the filter cannot go back.
+            // recent enough, else dropped: the filter cannot go back. When every camera keeps
+            // sending such frames, their clock was reset: start over on the new time base.
             Some(now) if timestamp_ns < now => {
                 if now - timestamp_ns > (self.cfg.observation_window_ms * 1e6) as u64 {
-                    return;
+                    self.late_frames += 1;
+                    if self.late_frames <= 2 * self.rig.cameras.len() as u32 {
+                        return;
+                    }
+                    self.reset();
+                    timestamp_ns
+                } else {
+                    now
                 }
-                now
             }
             _ => timestamp_ns,
         };
+        self.late_frames = 0;
         self.predict(now);
         self.cache.store(camera, timestamp_ns, pose, self.cfg.min_confidence);
         for j in 0..NUM_JOINTS {
@@ -466,6 +480,7 @@ impl Fusion for ParticleFilter {
         self.cache.clear();
         self.support.iter_mut().for_each(|s| *s = [(0.0, None); NUM_JOINTS]);
         self.now_ns = None;
+        self.late_frames = 0;
         self.rng = Rng::new(self.cfg.seed);
     }
 }
@@ -473,4 +488,133 @@ impl Fusion for ParticleFilter {
 /// The robust-triangulation settings the filter starts joints with.
 pub fn default_init() -> RobustDltConfig {
     RobustDltConfig::default()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fusion::triangulate::tests::ring_camera;
+    use crate::skeleton::{EMPTY_POSE2D, Keypoint2D};
+
+    fn rig(n: usize) -> Rig {
+        Rig { cameras: (0..n).map(|i| ring_camera(i, n)).collect() }
+    }
+
+    /// Every joint at `p` (offset a little per joint), seen exactly by every camera.
+    fn views(rig: &Rig, p: [f64; 3], only: &[usize]) -> Vec<Pose2D> {
+        rig.cameras
+            .iter()
+            .map(|c| {
+                let mut pose = EMPTY_POSE2D;
+                for (j, slot) in pose.iter_mut().enumerate() {
+                    if !only.is_empty() && !only.contains(&j) {
+                        continue;
+                    }
+                    let q = c.project(&Point3::new(p[0] + 0.05 * j as f64, p[1], p[2])).unwrap();
+                    *slot = Some(Keypoint2D { x_px: q.x, y_px: q.y, confidence: 0.9 });
+                }
+                pose
+            })
+            .collect()
+    }
+
+    fn feed(pf: &mut ParticleFilter, t_ns: u64, v: &[Pose2D]) {
+        for (c, pose) in v.iter().enumerate() {
+            pf.update(c, t_ns, pose);
+        }
+    }
+
+    #[test]
+    fn converges_with_a_small_honest_uncertainty() {
+        let r = rig(4);
+        let mut pf = ParticleFilter::new(&r, FusionConfig::default());
+        let v = views(&r, [0.1, -0.2, 1.2], &[]);
+        for k in 0..10 {
+            feed(&mut pf, k * 33_000_000, &v);
+        }
+        let e = pf.estimate();
+        let j = e.joints[3].unwrap();
+        let err =
+            ((j.position_m[0] - 0.25).powi(2) + (j.position_m[1] + 0.2).powi(2) + (j.position_m[2] - 1.2).powi(2))
+                .sqrt();
+        assert!(err < 0.005, "error {err}");
+        assert!(j.std_max_m() < 0.01 && j.std_max_m() > 1e-4, "std {}", j.std_max_m());
+        assert!(j.confidence > 0.9, "confidence {}", j.confidence);
+    }
+
+    #[test]
+    fn an_unseen_joint_grows_uncertain_then_is_lost() {
+        let r = rig(4);
+        let mut pf = ParticleFilter::new(&r, FusionConfig::default());
+        feed(&mut pf, 0, &views(&r, [0.0, 0.0, 1.0], &[]));
+        let before = pf.estimate().joints[5].unwrap().std_max_m();
+        // Joint 5 disappears from every view; joint 0 stays.
+        let only0 = views(&r, [0.0, 0.0, 1.0], &[0]);
+        feed(&mut pf, 200_000_000, &only0);
+        let during = pf.estimate().joints[5].unwrap();
+        assert!(during.std_max_m() > 3.0 * before, "{} vs {before}", during.std_max_m());
+        assert!(during.confidence < 0.1, "no view supports it now: {}", during.confidence);
+        feed(&mut pf, 700_000_000, &only0);
+        assert!(pf.estimate().joints[5].is_none(), "lost after 500 ms without support");
+        assert!(pf.estimate().joints[0].is_some());
+    }
+
+    #[test]
+    fn asynchronous_cameras_track_a_moving_joint() {
+        let r = rig(4);
+        let mut pf = ParticleFilter::new(&r, FusionConfig::default());
+        // 1 m/s along x; each camera 8 ms after the previous one.
+        let mut last = 0.0;
+        for k in 0..40u64 {
+            for c in 0..4u64 {
+                let t = k * 33_000_000 + c * 8_000_000;
+                let x = t as f64 * 1e-9;
+                last = x;
+                pf.update(c as usize, t, &views(&r, [x, 0.0, 1.0], &[0])[c as usize]);
+            }
+        }
+        let j = pf.estimate().joints[0].unwrap();
+        assert!((j.position_m[0] - last).abs() < 0.01, "{} vs {last}", j.position_m[0]);
+    }
+
+    #[test]
+    fn bad_input_is_ignored_not_fatal() {
+        let r = rig(4);
+        let mut pf = ParticleFilter::new(&r, FusionConfig::default());
+        let mut v = views(&r, [0.0, 0.0, 1.0], &[]);
+        v[1][2] = Some(Keypoint2D { x_px: f64::NAN, y_px: 3.0, confidence: 0.9 });
+        v[2][2] = Some(Keypoint2D { x_px: 5.0, y_px: 3.0, confidence: f64::NAN });
+        feed(&mut pf, 0, &v);
+        pf.update(17, 0, &v[0]); // no such camera
+        let e = pf.estimate();
+        assert!(e.joints.iter().flatten().all(|j| j.position_m.iter().all(|x| x.is_finite())));
+        assert!(e.joints[2].is_some(), "two good views still start the joint");
+    }
+
+    #[test]
+    fn a_clock_reset_starts_over_instead_of_dropping_everything() {
+        let r = rig(4);
+        let mut pf = ParticleFilter::new(&r, FusionConfig::default());
+        feed(&mut pf, 5_000_000_000, &views(&r, [0.0, 0.0, 1.0], &[]));
+        for k in 0..4 {
+            feed(&mut pf, k * 33_000_000, &views(&r, [0.5, 0.0, 1.0], &[]));
+        }
+        let j = pf.estimate().joints[0].unwrap();
+        assert!((j.position_m[0] - 0.5).abs() < 0.01, "follows the new time base: {:?}", j.position_m);
+    }
+
+    #[test]
+    fn one_outlier_view_does_not_move_the_estimate() {
+        let r = rig(4);
+        let mut pf = ParticleFilter::new(&r, FusionConfig::default());
+        for k in 0..5 {
+            let mut v = views(&r, [0.0, 0.0, 1.0], &[0]);
+            if k == 4 {
+                v[1][0] = Some(Keypoint2D { x_px: 100.0, y_px: 900.0, confidence: 1.0 });
+            }
+            feed(&mut pf, k * 33_000_000, &v);
+        }
+        let j = pf.estimate().joints[0].unwrap();
+        assert!(j.position_m[0].abs() < 0.005 && (j.position_m[2] - 1.0).abs() < 0.005, "{:?}", j.position_m);
+    }
 }

@@ -143,7 +143,7 @@ pub fn covariance(views: &[View<'_>], mask: u32, p: &Point3<f64>, sigma_px: f64)
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use calibration::{Distortion, Intrinsics};
     use nalgebra::{Rotation3, Vector3};
