@@ -139,6 +139,19 @@ pub struct Joint3D {
 }
 
 impl Joint3D {
+    /// A joint from a position and a covariance matrix.
+    pub fn from_estimate(
+        position_m: &nalgebra::Vector3<f64>,
+        covariance_m2: &nalgebra::Matrix3<f64>,
+        confidence: f64,
+    ) -> Self {
+        Joint3D {
+            position_m: [position_m.x, position_m.y, position_m.z],
+            covariance_m2: std::array::from_fn(|r| std::array::from_fn(|c| covariance_m2[(r, c)])),
+            confidence,
+        }
+    }
+
     /// The largest standard deviation along any axis of the covariance's ellipsoid, metres (the
     /// square root of its largest eigenvalue): the figure a distance margin must cover.
     pub fn std_max_m(&self) -> f64 {

@@ -83,15 +83,7 @@ impl Fusion for DltFusion {
                 n += 1;
             }
             let confidence = sum / n.max(2) as f64;
-            out.joints[j] = Some(Joint3D {
-                position_m: [point.x, point.y, point.z],
-                covariance_m2: [
-                    [cov[(0, 0)], cov[(0, 1)], cov[(0, 2)]],
-                    [cov[(1, 0)], cov[(1, 1)], cov[(1, 2)]],
-                    [cov[(2, 0)], cov[(2, 1)], cov[(2, 2)]],
-                ],
-                confidence: confidence.clamp(0.0, 1.0),
-            });
+            out.joints[j] = Some(Joint3D::from_estimate(&point.coords, &cov, confidence.clamp(0.0, 1.0)));
         }
         out
     }

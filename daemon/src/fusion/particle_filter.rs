@@ -462,15 +462,7 @@ impl Fusion for ParticleFilter {
                 }
             }
             let confidence = (support / views.max(2) as f64).clamp(0.0, 1.0);
-            out.joints[j] = Some(Joint3D {
-                position_m: [jc.mean.x, jc.mean.y, jc.mean.z],
-                covariance_m2: [
-                    [jc.cov[(0, 0)], jc.cov[(0, 1)], jc.cov[(0, 2)]],
-                    [jc.cov[(1, 0)], jc.cov[(1, 1)], jc.cov[(1, 2)]],
-                    [jc.cov[(2, 0)], jc.cov[(2, 1)], jc.cov[(2, 2)]],
-                ],
-                confidence,
-            });
+            out.joints[j] = Some(Joint3D::from_estimate(&jc.mean, &jc.cov, confidence));
         }
         out
     }
