@@ -233,6 +233,25 @@ impl Camera {
     }
 }
 
+/// Projects a world point through explicit parameters (the solvers' inner loop,
+/// which must not build a [`Camera`] per evaluation). Same model as [`Camera::project`]; `None`
+/// behind the camera.
+pub fn project_point(
+    intrinsics: &Intrinsics,
+    distortion: &Distortion,
+    rotation: &Rotation3<f64>,
+    translation_m: &Vector3<f64>,
+    world: &Point3<f64>,
+) -> Option<Point2<f64>> {
+    let c = rotation * world.coords + translation_m;
+    if c.z < MIN_DEPTH_M {
+        return None;
+    }
+    let (d, _) = distortion.apply(c.x / c.z, c.y / c.z);
+    let i = intrinsics;
+    Some(Point2::new(i.fx * d.x + i.cx, i.fy * d.y + i.cy))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

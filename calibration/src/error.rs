@@ -54,3 +54,26 @@ impl RigError {
         }
     }
 }
+
+/// A solver could not produce a trustworthy result; the message says why and what to do.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SolveError {
+    /// Too few usable views or points.
+    #[error("{what}: {have} usable, at least {need} needed; {advice}")]
+    TooFew {
+        /// What is counted ("board views", "points seen by camera 'cam01'").
+        what: String,
+        /// How many there are.
+        have: usize,
+        /// How many are needed.
+        need: usize,
+        /// What to do about it.
+        advice: String,
+    },
+    /// The data do not determine the answer (coplanar/collinear points, parallel views).
+    #[error("{0}")]
+    Degenerate(String),
+    /// Inputs disagree with each other (for example images of different sizes).
+    #[error("{0}")]
+    Inconsistent(String),
+}
