@@ -189,7 +189,7 @@ pub fn calibrate(
     let (intrinsics, distortion) = unpack(&res.params);
     let n_corners = (object.len() * views.len()) as f64;
     let rms_px = (res.cost / n_corners).sqrt();
-    if !(intrinsics.fx > 0.0 && intrinsics.fy > 0.0) || !rms_px.is_finite() {
+    if !(intrinsics.fx > 0.0 && intrinsics.fy > 0.0 && rms_px.is_finite()) {
         return Err(SolveError::Degenerate(
             "the refinement diverged: check that every image shows the same board".into(),
         ));

@@ -11,6 +11,7 @@ pub mod error;
 pub mod formats;
 pub mod gray;
 pub mod homography;
+pub mod image_set;
 pub mod intrinsics;
 pub mod lm;
 pub mod rig;

@@ -31,6 +31,14 @@ impl Rig {
         self.index_of(name).or_else(|| self.cameras.iter().position(|c| norm(&c.name) == want))
     }
 
+    /// Puts a camera into the rig: replaces the one of the same name (keeping its place), or adds it.
+    pub fn upsert(&mut self, camera: Camera) {
+        match self.index_of(&camera.name) {
+            Some(i) => self.cameras[i] = camera,
+            None => self.cameras.push(camera),
+        }
+    }
+
     /// A rig of only the named cameras, in the order given; an unknown name is an error naming it.
     pub fn select(&self, names: &[&str]) -> Result<Rig, String> {
         let mut cameras = Vec::with_capacity(names.len());

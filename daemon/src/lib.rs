@@ -2,4 +2,5 @@
 //! tests share one code path. The data flow is DESIGN.md's: pose2d -> fusion -> activity -> safety.
 #![deny(missing_docs)]
 
+pub mod calibrate_cli;
 pub mod skeleton;

@@ -127,7 +127,7 @@ impl<'a> Fields<'a> {
     /// An image size `[w, h]` of positive whole numbers (Pose2Sim writes them as floats).
     pub fn size(&self, field: &str) -> Result<(u32, u32), RigError> {
         let v = self.numbers(field, 2..=2)?;
-        let ok = |x: f64| x >= 1.0 && x <= 100_000.0 && x.fract() == 0.0;
+        let ok = |x: f64| (1.0..=100_000.0).contains(&x) && x.fract() == 0.0;
         if !ok(v[0]) || !ok(v[1]) {
             return Err(
                 self.err(field, format!("expected [width, height] in whole pixels, found [{}, {}]", v[0], v[1]))

@@ -35,6 +35,15 @@ pub fn read(path: &Path) -> Result<Rig, RigError> {
     parse(path, &text)
 }
 
+/// Reads a native rig file, or an empty rig when the file does not exist yet (the calibration
+/// commands create it); a file that exists but does not parse is an error, never overwritten.
+pub fn read_or_empty(path: &Path) -> Result<Rig, RigError> {
+    if !path.exists() {
+        return Ok(Rig::default());
+    }
+    read(path)
+}
+
 /// Parses a native rig file's text; `path` is only for messages.
 pub fn parse(path: &Path, text: &str) -> Result<Rig, RigError> {
     let doc = parse_toml(path, text)?;
