@@ -95,6 +95,13 @@ pub enum NotFound {
         /// Inner corners per column found.
         rows: usize,
     },
+    /// The board was found but its edges are too soft for accurate corners.
+    Blurred {
+        /// Estimated blur (Gaussian sigma) of the board's edges, px.
+        sigma_px: f64,
+        /// The largest blur accepted for this board's square size, px.
+        limit_px: f64,
+    },
     /// Only part of the board was found.
     Partial {
         /// Corners found in the largest lattice.
@@ -115,6 +122,11 @@ impl std::fmt::Display for NotFound {
                 "found a complete {cols}x{rows} board (inner corners), not the one given: check --board \
                  (count inner corners, not squares)"
             ),
+            NotFound::Blurred { sigma_px, limit_px } => write!(
+                f,
+                "the board is blurred (edges {sigma_px:.1} px soft, at most {limit_px:.1} px accepted): focus the \
+                 camera, hold the board still and light it better"
+            ),
             NotFound::Partial { found, expected } => write!(
                 f,
                 "found only {found} of {expected} corners: the board is partly outside the image, hidden, \
@@ -129,11 +141,14 @@ impl std::fmt::Display for NotFound {
 pub struct DetectOptions {
     /// Half-size of the sub-pixel refinement window, px (OpenCV's `winSize`), at most.
     pub subpix_half_window_px: usize,
+    /// Edge blur (Gaussian sigma, px) always accepted; more is accepted on large squares (a tenth
+    /// of the square's side), beyond that the image is refused as blurred.
+    pub max_blur_px: f64,
 }
 
 impl Default for DetectOptions {
     fn default() -> Self {
-        DetectOptions { subpix_half_window_px: 11 }
+        DetectOptions { subpix_half_window_px: 11, max_blur_px: 3.0 }
     }
 }
 
@@ -149,6 +164,11 @@ pub fn detect(img: &GrayImage, spec: &BoardSpec, opts: &DetectOptions) -> Result
     for f in factors {
         match detect_at(img, spec, f) {
             Ok(mut corners) => {
+                let (sigma_px, square_px) = edge_blur(img, spec, &corners);
+                let limit_px = (0.1 * square_px).max(opts.max_blur_px);
+                if sigma_px > limit_px {
+                    return Err(NotFound::Blurred { sigma_px, limit_px });
+                }
                 refine_grid(img, spec, &mut corners, opts);
                 return Ok(corners);
             }
@@ -162,6 +182,7 @@ fn more_informative(a: NotFound, b: NotFound) -> NotFound {
     let rank = |n: &NotFound| match n {
         NotFound::NoCorners => 0,
         NotFound::Partial { found, .. } => 1 + *found,
+        NotFound::Blurred { .. } => usize::MAX - 1,
         NotFound::WrongSize { .. } => usize::MAX,
     };
     if rank(&b) > rank(&a) { b } else { a }
@@ -419,10 +440,12 @@ fn detect_at(img: &GrayImage, spec: &BoardSpec, factor: usize) -> Result<Vec<Poi
                 if (w, h) == (spec.rows, spec.cols) {
                     return Ok(order(pts, w, h, true));
                 }
-                if w * h > spec.len() || (w >= spec.cols.min(spec.rows) && h >= spec.cols.min(spec.rows) && w * h >= 6)
-                {
+                // A complete lattice of another size is another board when it is bigger, or when it
+                // lies wholly inside the image (a board cut by the image's edge is only partial).
+                let inside = !touches_edge(img, &pts, w, h);
+                if w.min(h) >= 3 && (w * h > spec.len() || inside) {
                     let (cw, ch) = if (w < h) == (spec.cols < spec.rows) { (w, h) } else { (h, w) };
-                    if w * h >= spec.len() || wrong_size.is_none() {
+                    if wrong_size.is_none_or(|(a, b)| a * b < cw * ch) {
                         wrong_size = Some((cw, ch));
                     }
                 }
@@ -431,15 +454,70 @@ fn detect_at(img: &GrayImage, spec: &BoardSpec, factor: usize) -> Result<Vec<Poi
         }
     }
     if let Some((cols, rows)) = wrong_size {
-        if cols * rows >= spec.len() {
-            return Err(NotFound::WrongSize { cols, rows });
-        }
+        return Err(NotFound::WrongSize { cols, rows });
     }
     if best_partial >= 4 {
         Err(NotFound::Partial { found: best_partial.min(spec.len() - 1), expected: spec.len() })
     } else {
         Err(NotFound::NoCorners)
     }
+}
+
+/// Whether the lattice, extended by one square on every side, leaves the image.
+fn touches_edge(img: &GrayImage, pts: &[Vector2<f64>], w: usize, h: usize) -> bool {
+    let p = |i: usize, j: usize| pts[j * w + i];
+    let mut outer = Vec::new();
+    for i in 0..w {
+        outer.push(p(i, 0) * 2.0 - p(i, 1));
+        outer.push(p(i, h - 1) * 2.0 - p(i, h - 2));
+    }
+    for j in 0..h {
+        outer.push(p(0, j) * 2.0 - p(1, j));
+        outer.push(p(w - 1, j) * 2.0 - p(w - 2, j));
+    }
+    outer.iter().any(|q| q.x < 0.0 || q.y < 0.0 || q.x > img.width as f64 - 1.0 || q.y > img.height as f64 - 1.0)
+}
+
+/// Median edge blur (Gaussian sigma, px) of the edges between neighbouring corners, and the median
+/// square side, px. For a blurred step of contrast C the steepest slope is C / (sigma sqrt(2 pi)).
+fn edge_blur(img: &GrayImage, spec: &BoardSpec, corners: &[Point2<f64>]) -> (f64, f64) {
+    let mut sigmas = Vec::new();
+    let mut sides = Vec::new();
+    for r in 0..spec.rows {
+        for c in 0..spec.cols {
+            let a = corners[r * spec.cols + c].coords;
+            for (dc, dr) in [(1, 0), (0, 1)] {
+                if c + dc >= spec.cols || r + dr >= spec.rows {
+                    continue;
+                }
+                let b = corners[(r + dr) * spec.cols + c + dc].coords;
+                let len = (b - a).norm();
+                sides.push(len);
+                let m = (a + b) / 2.0;
+                let n = Vector2::new(-(b - a).y, (b - a).x) / len;
+                let half = 0.4 * len;
+                let steps = (2.0 * half / 0.5).ceil() as usize;
+                let prof: Vec<f64> = (0..=steps)
+                    .map(|k| {
+                        img.sample((m + n * (-half + 0.5 * k as f64)).x, (m + n * (-half + 0.5 * k as f64)).y) as f64
+                    })
+                    .collect();
+                let contrast = (prof[steps] - prof[0]).abs();
+                let slope = prof.windows(3).map(|w| (w[2] - w[0]).abs() / 1.0).fold(0.0, f64::max);
+                if contrast > 20.0 && slope > 0.0 {
+                    sigmas.push(contrast / (slope * (2.0 * std::f64::consts::PI).sqrt()));
+                }
+            }
+        }
+    }
+    let median = |v: &mut Vec<f64>| {
+        if v.is_empty() {
+            return 0.0;
+        }
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    (median(&mut sigmas), median(&mut sides))
 }
 
 /// Samples a downscaled image at full-resolution coordinates.

@@ -5,6 +5,7 @@
 //! Only declarations and re-exports live here; each concern has its own file.
 #![deny(missing_docs)]
 
+pub mod bundle;
 pub mod camera;
 pub mod checkerboard;
 pub mod error;
@@ -14,7 +15,9 @@ pub mod homography;
 pub mod image_set;
 pub mod intrinsics;
 pub mod lm;
+pub mod pnp;
 pub mod rig;
+pub mod scene_points;
 pub mod zhang;
 
 pub use camera::{Camera, Distortion, Intrinsics, Projection};
