@@ -18,6 +18,7 @@ pub mod lm;
 pub mod pnp;
 pub mod rig;
 pub mod scene_points;
+pub mod verify;
 pub mod zhang;
 
 pub use camera::{Camera, Distortion, Intrinsics, Projection};

@@ -11,6 +11,7 @@ use std::time::Instant;
 use anyhow::{Context as _, bail};
 use calibration::checkerboard::BoardSpec;
 use calibration::image_set::{self, ImageDetection};
+use calibration::scene_points::{parse_csv, place_cameras};
 use calibration::{Camera, formats};
 use nalgebra::Vector3;
 use serde_json::json;
@@ -46,6 +47,66 @@ pub enum CalibrateCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Place every camera of the rig in the world (the robot's frame) from surveyed scene points:
+    /// PnP per camera, then a joint bundle adjustment. Intrinsics must be in the rig already.
+    Extrinsics {
+        /// CSV: `point,x_m,y_m,z_m,<camera>_u,<camera>_v,...`, one row per point; empty x,y,z for
+        /// a tie point seen by two or more cameras; empty u,v where a camera does not see it.
+        #[arg(long)]
+        points: PathBuf,
+        /// Native rig file holding the cameras' intrinsics; their poses are updated.
+        #[arg(long)]
+        rig: PathBuf,
+        /// Print one JSON document on stdout instead of the human report.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Reprojection report of a calibrated camera on board photos (per image), and a PNG per
+    /// camera with detected and reprojected corners; or, with --points, per camera on the
+    /// surveyed points.
+    Verify {
+        /// Native rig file (or pose2sim:/panoptic:/opencv: spec) to verify.
+        #[arg(long)]
+        rig: String,
+        /// Folder of board photos from one camera (with --board and --camera).
+        #[arg(long, requires_all = ["board", "camera"])]
+        images: Option<PathBuf>,
+        /// The board in the photos, e.g. `checkerboard:4x7:60mm`.
+        #[arg(long)]
+        board: Option<String>,
+        /// The camera that took the photos.
+        #[arg(long)]
+        camera: Option<String>,
+        /// Scene-point CSV (as for `extrinsics`) to check every camera's pose against.
+        #[arg(long)]
+        points: Option<PathBuf>,
+        /// Folder for the PNG pictures (created if needed).
+        #[arg(long, default_value = "calibration-report")]
+        out: PathBuf,
+        /// Print one JSON document on stdout instead of the human report.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Convert a rig from another tool's format into a native rig file.
+    Import {
+        /// Source: `pose2sim:<Calib.toml>`, `panoptic:<calibration.json>`, `opencv:<file.yml|json>`
+        /// or `native:<rig.toml>`.
+        #[arg(long)]
+        from: String,
+        /// Native rig file to write (replaced atomically).
+        #[arg(long)]
+        rig: PathBuf,
+    },
+    /// Write a rig in another tool's format.
+    Export {
+        /// The rig: a native file or any import spec.
+        #[arg(long)]
+        rig: String,
+        /// Destination: `pose2sim:<Calib.toml>`, `opencv:<file.yml|json>` or `native:<rig.toml>`
+        /// (Panoptic is import-only).
+        #[arg(long)]
+        to: String,
+    },
 }
 
 /// Runs a calibration subcommand.
@@ -53,6 +114,64 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
     match args.command {
         CalibrateCommand::Intrinsics { images, board, camera, rig, json } => {
             intrinsics(&images, &board, &camera, &rig, json)
+        }
+        CalibrateCommand::Extrinsics { points, rig, json } => extrinsics(&points, &rig, json),
+        CalibrateCommand::Verify { rig, images, board, camera, points, out, json } => {
+            let rig_spec = rig;
+            let rig = load_rig(&rig_spec)?;
+            match (images, points) {
+                (Some(images), None) => verify_board(
+                    &rig,
+                    &images,
+                    board.as_deref().unwrap_or_default(),
+                    camera.as_deref().unwrap_or_default(),
+                    &out,
+                    json,
+                ),
+                (None, Some(points)) => verify_points(&rig, &points, json),
+                _ => bail!("verify: give either --images (with --board and --camera) or --points"),
+            }
+        }
+        CalibrateCommand::Import { from, rig } => {
+            let r = load_rig(&from)?;
+            formats::native::write(&rig, &r)?;
+            eprintln!("{} cameras from {from} written to {}", r.cameras.len(), rig.display());
+            Ok(())
+        }
+        CalibrateCommand::Export { rig, to } => {
+            let r = load_rig(&rig)?;
+            let (kind, path) = split_spec(&to);
+            let path = PathBuf::from(path);
+            match kind {
+                Some("pose2sim") => formats::pose2sim::write(&path, &r)?,
+                Some("opencv") => formats::opencv::write(&path, &r)?,
+                Some("native") | None => formats::native::write(&path, &r)?,
+                Some("panoptic") => bail!("--to panoptic: Panoptic is import-only; use pose2sim:, opencv: or native:"),
+                Some(k) => bail!("--to: unknown format '{k}': use pose2sim:, opencv: or native:"),
+            }
+            eprintln!("{} cameras written to {}", r.cameras.len(), path.display());
+            Ok(())
+        }
+    }
+}
+
+/// `kind:path` or a bare path (kind `None`). A Windows-style or relative path with no known kind
+/// prefix is a path.
+fn split_spec(spec: &str) -> (Option<&str>, &str) {
+    match spec.split_once(':') {
+        Some((k, p)) if ["pose2sim", "panoptic", "opencv", "native"].contains(&k) => (Some(k), p),
+        Some((k, _)) if !k.contains('/') && k.len() > 1 => (Some(k), spec),
+        _ => (None, spec),
+    }
+}
+
+/// Loads a rig from a native path or a `kind:path` spec, including `opencv:`.
+fn load_rig(spec: &str) -> anyhow::Result<calibration::Rig> {
+    match split_spec(spec) {
+        (Some("opencv"), p) => Ok(formats::opencv::read(Path::new(p))?),
+        _ => {
+            let src = calibration::RigSource::parse(spec).map_err(anyhow::Error::msg)?;
+            Ok(src.load()?)
         }
     }
 }
@@ -189,6 +308,219 @@ fn intrinsics(images: &Path, board: &str, name: &str, rig_path: &Path, json_out:
              remove blurred photos and make sure the board is flat",
             cal.rms_px
         );
+    }
+    Ok(())
+}
+
+fn read_scene(points: &Path) -> anyhow::Result<calibration::scene_points::SceneCsv> {
+    let text = std::fs::read_to_string(points).with_context(|| format!("{}: cannot read", points.display()))?;
+    parse_csv(points, &text).map_err(anyhow::Error::msg)
+}
+
+/// The rig's index of each CSV camera; an unknown camera is an error that says what to do.
+fn rig_indices(
+    rig: &calibration::Rig,
+    scene: &calibration::scene_points::SceneCsv,
+    rig_name: &str,
+) -> anyhow::Result<Vec<usize>> {
+    scene
+        .cameras
+        .iter()
+        .map(|n| {
+            rig.index_of_loose(n).ok_or_else(|| {
+                let known: Vec<_> = rig.cameras.iter().map(|c| c.name.as_str()).collect();
+                anyhow::anyhow!(
+                    "camera '{n}' of the CSV is not in {rig_name} (it has: {}): run `hrc-guard calibrate \
+                     intrinsics --camera {n}` first, or rename the CSV's columns",
+                    known.join(", ")
+                )
+            })
+        })
+        .collect()
+}
+
+fn extrinsics(points: &Path, rig_path: &Path, json_out: bool) -> anyhow::Result<()> {
+    let mut rig = formats::native::read(rig_path).with_context(|| "--rig: the rig file is not updated")?;
+    let scene = read_scene(points)?;
+    let idx = rig_indices(&rig, &scene, &rig_path.display().to_string())?;
+    let intr: Vec<_> = idx.iter().map(|&i| (rig.cameras[i].intrinsics, rig.cameras[i].distortion)).collect();
+    let t0 = Instant::now();
+    let placed =
+        place_cameras(&scene, &intr).with_context(|| format!("{}: the rig file is not changed", points.display()))?;
+    for (&i, p) in idx.iter().zip(&placed.cameras) {
+        rig.cameras[i].set_rotation(p.pose.rotation);
+        rig.cameras[i].translation_m = p.pose.translation_m;
+    }
+    formats::native::write(rig_path, &rig)?;
+    let elapsed_s = t0.elapsed().as_secs_f64();
+    let cams: Vec<_> = idx
+        .iter()
+        .zip(&placed.cameras)
+        .map(|(&i, p)| {
+            let c = &rig.cameras[i];
+            let centre = c.centre_world();
+            json!({
+                "camera": c.name, "rms_px": p.rms_px, "surveyed_points": p.surveyed_points, "tie_points": p.tie_points,
+                "centre_m": [centre.x, centre.y, centre.z], "rotation_rodrigues": c.rodrigues().as_slice(),
+                "translation_m": c.translation_m.as_slice(),
+            })
+        })
+        .collect();
+    if json_out {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(
+                &json!({"rig": rig_path.display().to_string(), "cameras": cams, "elapsed_s": elapsed_s})
+            )?
+        );
+    } else {
+        for (c, p) in cams.iter().zip(&placed.cameras) {
+            let centre = c["centre_m"].as_array().expect("written above");
+            println!(
+                "{}: {} surveyed + {} tie points, reprojection RMS {:.2} px, centre at ({:.3}, {:.3}, {:.3}) m",
+                c["camera"].as_str().unwrap_or_default(),
+                p.surveyed_points,
+                p.tie_points,
+                p.rms_px,
+                centre[0].as_f64().unwrap_or(f64::NAN),
+                centre[1].as_f64().unwrap_or(f64::NAN),
+                centre[2].as_f64().unwrap_or(f64::NAN)
+            );
+        }
+        println!("written to {}", rig_path.display());
+    }
+    for (c, p) in cams.iter().zip(&placed.cameras) {
+        if p.rms_px > 3.0 {
+            eprintln!(
+                "warning: camera {}: RMS {:.1} px is high for clicked points: check that every row's pixels are the \
+                 point surveyed (run `calibrate verify --points` for per-point errors)",
+                c["camera"].as_str().unwrap_or_default(),
+                p.rms_px
+            );
+        }
+    }
+    Ok(())
+}
+
+fn verify_points(rig: &calibration::Rig, points: &Path, json_out: bool) -> anyhow::Result<()> {
+    let scene = read_scene(points)?;
+    let idx = rig_indices(rig, &scene, "the rig")?;
+    let mut cams = Vec::new();
+    for (c, &i) in idx.iter().enumerate() {
+        let cam = &rig.cameras[i];
+        let mut per_point = Vec::new();
+        for o in scene.observations.iter().filter(|o| o.camera == c) {
+            let Some(w) = scene.world_m[o.point] else { continue };
+            let err = cam.project(&w).map(|q| (q - o.px).norm());
+            per_point.push(json!({"point": scene.names[o.point], "error_px": err}));
+        }
+        let errs: Vec<f64> = per_point.iter().filter_map(|p| p["error_px"].as_f64()).collect();
+        let rms = (errs.iter().map(|e| e * e).sum::<f64>() / errs.len().max(1) as f64).sqrt();
+        if !json_out {
+            println!("{}: {} surveyed points, RMS {rms:.2} px", cam.name, errs.len());
+            for p in &per_point {
+                match p["error_px"].as_f64() {
+                    Some(e) => println!("  {}: {e:.2} px", p["point"].as_str().unwrap_or_default()),
+                    None => println!("  {}: behind the camera", p["point"].as_str().unwrap_or_default()),
+                }
+            }
+        }
+        cams.push(json!({"camera": cam.name, "rms_px": rms, "points": per_point}));
+    }
+    if json_out {
+        println!("{}", serde_json::to_string_pretty(&json!({"cameras": cams}))?);
+    }
+    Ok(())
+}
+
+fn verify_board(
+    rig: &calibration::Rig,
+    images: &Path,
+    board: &str,
+    name: &str,
+    out: &Path,
+    json_out: bool,
+) -> anyhow::Result<()> {
+    let board = parse_board(board)?;
+    let cam = rig.camera(name).or_else(|| rig.index_of_loose(name).map(|i| &rig.cameras[i])).ok_or_else(|| {
+        anyhow::anyhow!("camera '{name}' is not in the rig: run `hrc-guard calibrate intrinsics --camera {name}` first")
+    })?;
+    let dets = detect_folder(images, &board)?;
+    let object = board.object_points();
+    let mut views = Vec::new();
+    let mut per_image = Vec::new();
+    let mut all_sq = 0.0;
+    let mut n_all = 0usize;
+    for d in &dets {
+        let Some(corners) = &d.corners else {
+            per_image.push(json!({"file": d.file_name(), "found": false, "reason": d.reason}));
+            continue;
+        };
+        if d.size_px != Some((cam.width_px, cam.height_px)) {
+            let (w, h) = d.size_px.unwrap_or_default();
+            per_image.push(json!({"file": d.file_name(), "found": true, "reason": format!(
+                "image is {w}x{h} px, the camera is calibrated for {}x{} px", cam.width_px, cam.height_px)}));
+            continue;
+        }
+        let pose = calibration::pnp::solve_pnp(name, &cam.intrinsics, &cam.distortion, &object, corners)?;
+        let reprojected: Vec<_> = object
+            .iter()
+            .map(|x| {
+                calibration::camera::project_point(
+                    &cam.intrinsics,
+                    &cam.distortion,
+                    &pose.rotation,
+                    &pose.translation_m,
+                    x,
+                )
+                .unwrap_or(nalgebra::Point2::new(f64::NAN, f64::NAN))
+            })
+            .collect();
+        let errs: Vec<f64> = corners.iter().zip(&reprojected).map(|(a, b)| (a - b).norm()).collect();
+        let sq: f64 = errs.iter().map(|e| e * e).sum();
+        all_sq += sq;
+        n_all += errs.len();
+        let rms = (sq / errs.len() as f64).sqrt();
+        let max = errs.iter().cloned().fold(0.0, f64::max);
+        per_image.push(json!({"file": d.file_name(), "found": true, "reason": null, "rms_px": rms, "max_px": max}));
+        views.push(calibration::verify::ViewCorners { detected: corners.clone(), reprojected });
+    }
+    let rms_px = if n_all > 0 { (all_sq / n_all as f64).sqrt() } else { f64::NAN };
+    let mut picture = None;
+    if let Some(first) = dets.iter().find(|d| d.corners.is_some()) {
+        std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create the folder", out.display()))?;
+        let bg = calibration::GrayImage::load(&first.path)?;
+        let path = out.join(format!("{name}.png"));
+        calibration::verify::save_png(&path, &bg, &views).map_err(anyhow::Error::msg)?;
+        picture = Some(path.display().to_string());
+    }
+    if json_out {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&json!({
+                "camera": name, "rms_px": rms_px, "images_used": views.len(), "images_total": dets.len(),
+                "images": per_image, "picture": picture,
+            }))?
+        );
+    } else {
+        println!(
+            "camera {name}: {} of {} images checked, RMS {rms_px:.3} px (the rig's intrinsics, a pose per image)",
+            views.len(),
+            dets.len()
+        );
+        for p in &per_image {
+            let f = p["file"].as_str().unwrap_or_default();
+            match p["rms_px"].as_f64() {
+                Some(r) => println!("  {f}: RMS {r:.3} px, max {:.3} px", p["max_px"].as_f64().unwrap_or(f64::NAN)),
+                None => println!("  {f}: not used: {}", p["reason"].as_str().unwrap_or_default()),
+            }
+        }
+        if let Some(p) = &picture {
+            println!(
+                "picture: {p} (green: detected, red: reprojected, yellow: error x{})",
+                calibration::verify::ERROR_MAGNIFICATION
+            );
+        }
     }
     Ok(())
 }

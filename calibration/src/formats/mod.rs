@@ -1,9 +1,10 @@
-//! Rig file formats: hrc-guard's native TOML, Pose2Sim's `Calib*.toml`, CMU Panoptic's JSON.
+//! Rig file formats: hrc-guard's native TOML, Pose2Sim's `Calib*.toml`, CMU Panoptic's JSON, OpenCV FileStorage YAML/JSON.
 //!
 //! Every reader goes through [`Fields`], which turns a parsed document into typed values and, on
 //! failure, an error that names the file, the camera and the field.
 
 pub mod native;
+pub mod opencv;
 pub mod panoptic;
 pub mod pose2sim;
 
