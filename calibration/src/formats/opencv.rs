@@ -79,7 +79,8 @@ fn parse_yaml(path: &Path, text: &str) -> Result<Value, RigError> {
             if let Some(item) = body.strip_prefix("- ").or_else(|| (body == "-").then_some("")) {
                 let entry = top.entry(key).or_insert_with(|| Value::Array(vec![]));
                 if let Some(a) = entry.as_array_mut() {
-                    a.push(scalar(item));
+                    // List items are names (EasyMocap numbers its cameras "1", "2"): keep the text.
+                    a.push(json!(item.trim().trim_matches('"').trim_matches('\'')));
                 } else {
                     return Err(syntax(ln, "list item inside a matrix"));
                 }
