@@ -265,5 +265,16 @@ mod tests {
         assert!(e.to_string().contains("one line"), "{e}");
         let e = solve_pnp("c", &k, &d, &line[..3], &px[..3]).unwrap_err();
         assert!(matches!(e, SolveError::TooFew { have: 3, need: 4, .. }), "{e}");
+        // Floor points seen by a camera standing in the floor's plane, looking along it.
+        let rotation =
+            Rotation3::from_matrix_unchecked(nalgebra::Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0));
+        let edge_on = Pose { rotation, translation_m: -(rotation * Vector3::new(0.0, -4.0, 0.0)) };
+        let floor: Vec<Point3<f64>> = [(-1.0, 0.5), (0.0, 0.8), (1.0, 0.4), (-1.0, -0.5), (0.2, -0.4), (1.0, -0.6)]
+            .iter()
+            .map(|&(x, y)| Point3::new(x, y, 0.0))
+            .collect();
+        let px = project(&k, &d, &edge_on, &floor);
+        let e = solve_pnp("c", &k, &d, &floor, &px).unwrap_err();
+        assert!(matches!(e, SolveError::Degenerate(_)), "{e}");
     }
 }
