@@ -423,6 +423,13 @@ fn detect_at(img: &GrayImage, spec: &BoardSpec, factor: usize) -> Result<Vec<Poi
                 let ((i0, j0), w, h) = bounds(&g);
                 let complete = g.len() == w * h;
                 if !complete || w < 2 || h < 2 {
+                    // A stray candidate or two that line up with the board's lattice (clutter beside
+                    // it) make it incomplete without hiding it: take the board-sized window.
+                    if let Some((pts, ww, hh)) = board_window(&c, &g, spec, 2) {
+                        if sample_img.alternates(&pts, ww, hh) {
+                            return Ok(order(pts, ww, hh, (ww, hh) != (spec.cols, spec.rows)));
+                        }
+                    }
                     best_partial = best_partial.max(g.len());
                     continue;
                 }
@@ -461,6 +468,36 @@ fn detect_at(img: &GrayImage, spec: &BoardSpec, factor: usize) -> Result<Vec<Poi
     } else {
         Err(NotFound::NoCorners)
     }
+}
+
+/// A complete board-sized window of a lattice that has at most `max_extra` nodes outside it (so a
+/// whole extra row, i.e. a bigger board, is not mistaken for this one): its points row-major and
+/// its width and height in lattice steps.
+fn board_window(
+    c: &[Candidate],
+    g: &Lattice,
+    spec: &BoardSpec,
+    max_extra: usize,
+) -> Option<(Vec<Vector2<f64>>, usize, usize)> {
+    if g.len() < spec.len() || g.len() > spec.len() + max_extra {
+        return None;
+    }
+    let ((i0, j0), w, h) = bounds(g);
+    for (ww, hh) in [(spec.cols, spec.rows), (spec.rows, spec.cols)] {
+        if ww > w || hh > h {
+            continue;
+        }
+        for oj in 0..=(h - hh) as i32 {
+            for oi in 0..=(w - ww) as i32 {
+                let keys: Vec<(i32, i32)> =
+                    (0..hh as i32).flat_map(|j| (0..ww as i32).map(move |i| (i0 + oi + i, j0 + oj + j))).collect();
+                if keys.iter().all(|k| g.contains_key(k)) {
+                    return Some((keys.iter().map(|k| c[g[k]].p).collect(), ww, hh));
+                }
+            }
+        }
+    }
+    None
 }
 
 /// Whether the lattice, extended by one square on every side, leaves the image.
@@ -668,6 +705,23 @@ mod tests {
             let want = Point2::new(ox + c as f64 * sq, oy + r as f64 * sq);
             assert!((p - want).norm() < 0.05, "corner {k}: {p} vs {want}");
         }
+    }
+
+    #[test]
+    fn a_stray_corner_beside_the_board_does_not_hide_it() {
+        let (sq, ox, oy) = (40.0, 100.0, 80.0);
+        let mut g = synthetic(4, 7, sq, (ox, oy), (400, 480));
+        // A small X-junction one square right of the board's outer squares, on a row of corners.
+        let (cx, cy) = (ox + 4.0 * sq, oy + 2.0 * sq);
+        for y in (cy as usize - 8)..(cy as usize + 8) {
+            for x in (cx as usize - 8)..(cx as usize + 8) {
+                let dark = (x as f64 >= cx) == (y as f64 >= cy);
+                g.data[y * 400 + x] = if dark { 30.0 } else { 220.0 };
+            }
+        }
+        let spec = BoardSpec { cols: 4, rows: 7, square_m: 0.06 };
+        let corners = detect(&g, &spec, &DetectOptions::default()).unwrap();
+        assert!((corners[0] - Point2::new(ox, oy)).norm() < 0.1, "{}", corners[0]);
     }
 
     #[test]
