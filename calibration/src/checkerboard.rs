@@ -5,9 +5,11 @@
 //! Method: the ChESS X-junction response (Bennett & Lasenby 2014) on a downscaled, blurred copy
 //! finds candidate corners; a lattice is grown from a seed candidate and its neighbours (each step
 //! predicted from the previous one, so perspective and lens distortion are followed); the grown
-//! lattice must have the board's size and alternate dark/light squares, including the outer ring of
-//! squares. Growing the whole lattice, not just the expected size, is what lets a wrong `--board`
-//! be told apart from a partly hidden board.
+//! lattice (or a board-sized window of it, when a stray candidate or two in line with the board
+//! extend it) must have the board's size and alternate dark/light squares, including the outer ring
+//! of squares. Growing the whole lattice, not just the expected size, is what lets a wrong
+//! `--board` be told apart from a partly hidden board. A found board whose edges are too soft
+//! (estimated blur against the square size) is refused as blurred.
 
 use std::collections::{HashMap, VecDeque};
 

@@ -25,4 +25,6 @@ pub use camera::{Camera, Distortion, Intrinsics, Projection};
 pub use checkerboard::{BoardSpec, NotFound};
 pub use error::{RigError, SolveError};
 pub use gray::GrayImage;
+pub use intrinsics::IntrinsicCalibration;
+pub use pnp::Pose;
 pub use rig::{Rig, RigSource};
