@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::Point2;
 
-use crate::checkerboard::{BoardSpec, DetectOptions, detect};
+use crate::checkerboard::{BoardSpec, DetectOptions, NotFound, detect};
 use crate::gray::GrayImage;
 
 /// Extensions read as images.
@@ -23,6 +23,8 @@ pub struct ImageDetection {
     pub corners: Option<Vec<Point2<f64>>>,
     /// Why the image is not used (`None` when used).
     pub reason: Option<String>,
+    /// The detector's verdict when it did not find the board (for advice across images).
+    pub not_found: Option<NotFound>,
 }
 
 impl ImageDetection {
@@ -102,13 +104,20 @@ fn detect_one(path: &Path, spec: &BoardSpec, opts: &DetectOptions) -> ImageDetec
                 size_px: None,
                 corners: None,
                 reason: Some(format!("cannot read the image: {}", e.message)),
+                not_found: None,
             };
         }
     };
     let size_px = Some((img.width as u32, img.height as u32));
     match detect(&img, spec, opts) {
-        Ok(c) => ImageDetection { path: path.to_owned(), size_px, corners: Some(c), reason: None },
-        Err(e) => ImageDetection { path: path.to_owned(), size_px, corners: None, reason: Some(e.to_string()) },
+        Ok(c) => ImageDetection { path: path.to_owned(), size_px, corners: Some(c), reason: None, not_found: None },
+        Err(e) => ImageDetection {
+            path: path.to_owned(),
+            size_px,
+            corners: None,
+            reason: Some(e.to_string()),
+            not_found: Some(e),
+        },
     }
 }
 
@@ -132,6 +141,20 @@ fn check_sizes(dets: &mut [ImageDetection]) {
             ));
         }
     }
+}
+
+/// The board size most images show instead of the one given, when the images agree on one: the
+/// likely fix of a wrong `--board`.
+pub fn suggested_board(dets: &[ImageDetection]) -> Option<(usize, usize)> {
+    let sizes: Vec<(usize, usize)> = dets
+        .iter()
+        .filter_map(|d| match d.not_found {
+            Some(NotFound::WrongSize { cols, rows }) => Some((cols, rows)),
+            _ => None,
+        })
+        .collect();
+    let first = *sizes.first()?;
+    (sizes.iter().all(|s| *s == first) && sizes.len() * 2 > dets.len()).then_some(first)
 }
 
 /// The size shared by the used images.

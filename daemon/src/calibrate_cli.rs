@@ -225,6 +225,16 @@ fn intrinsics(images: &Path, board: &str, name: &str, rig_path: &Path, json_out:
     let dets = detect_folder(images, &board)?;
     let used: Vec<&ImageDetection> = dets.iter().filter(|d| d.corners.is_some()).collect();
     if used.len() < calibration::intrinsics::MIN_VIEWS {
+        if let Some((cols, rows)) = image_set::suggested_board(&dets) {
+            bail!(
+                "{}: the photos show a {cols}x{rows} board (inner corners), not {}x{}; the rig file is not \
+                 changed. Run again with --board checkerboard:{cols}x{rows}:<square size>. Per image:\n{}",
+                images.display(),
+                board.cols,
+                board.rows,
+                image_report(&dets)
+            );
+        }
         bail!(
             "{}: only {} of {} images show the whole board, at least {} are needed; the rig file is not \
              changed. Per image:\n{}Take more photos with the whole {}x{} board sharp in view, tilted in \

@@ -61,6 +61,25 @@ fn too_few_views_leave_the_rig_untouched_and_name_each_image() {
 }
 
 #[test]
+fn a_wrong_board_size_gets_the_corrected_flag() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig = dir.path().join("rig.toml");
+    let e = run(CalibrateArgs {
+        command: CalibrateCommand::Intrinsics {
+            images: fixtures(),
+            board: "checkerboard:4x6:60mm".into(),
+            camera: "cam01".into(),
+            rig: rig.clone(),
+            json: false,
+        },
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("show a 4x7 board") && e.contains("--board checkerboard:4x7:"), "{e}");
+    assert!(!rig.exists(), "no rig file is created by a refused run");
+}
+
+#[test]
 fn a_rig_that_does_not_parse_is_reported_not_overwritten() {
     let dir = tempfile::tempdir().unwrap();
     let rig = dir.path().join("rig.toml");
