@@ -2,6 +2,7 @@
 //! JSON document on stdout; logs go to stderr. Errors are reported once, at this edge, with
 //! their chain of causes.
 
+pub mod calibrate;
 mod config_cmd;
 mod demo;
 mod eval;
@@ -24,6 +25,8 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Field calibration: intrinsics, extrinsics, verify, import, export.
+    Calibrate(calibrate::CalibrateArgs),
     /// Check a config file.
     #[command(subcommand)]
     Config(config_cmd::ConfigCommand),
@@ -46,6 +49,7 @@ pub fn main() -> std::process::ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let result = match cli.command {
+        Command::Calibrate(a) => calibrate::run(a),
         Command::Config(c) => config_cmd::run(c),
         Command::Demo(a) => demo::run(a),
         Command::Eval(c) => eval::run(c),
