@@ -3,22 +3,13 @@
 //! Qualisys calibration with 1 px Gaussian noise, written as the scene-point CSV, solved, and every
 //! camera must come back within 0.5 degrees and 3 cm.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
 
 use calibration::scene_points::{parse_csv, place_cameras};
 use calibration::{Camera, Rig, SolveError};
 use nalgebra::Point3;
-
-fn dataset() -> Option<PathBuf> {
-    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/datasets/pose2sim-demo");
-    let d = if d.exists() { d } else { PathBuf::from("/work/shared/datasets/pose2sim-demo") };
-    if d.exists() {
-        Some(d)
-    } else {
-        eprintln!("SKIPPED: ../shared/datasets/pose2sim-demo is absent; the extrinsics target needs it");
-        None
-    }
-}
 
 fn object_points(config: &Path) -> Vec<Point3<f64>> {
     let t: toml::Table = toml::from_str(&std::fs::read_to_string(config).unwrap()).unwrap();
@@ -78,7 +69,7 @@ fn errors(truth: &Camera, pose: &calibration::pnp::Pose) -> (f64, f64) {
 
 #[test]
 fn qualisys_cameras_are_recovered_from_noisy_scene_points() {
-    let Some(d) = dataset() else { return };
+    let Some(d) = common::dataset("the extrinsics target needs it") else { return };
     let rig = calibration::formats::pose2sim::read(&d.join("calibration/Calib_qualisys.toml")).unwrap();
     let pts = object_points(&d.join("Config.toml"));
     assert_eq!(pts.len(), 8);
@@ -127,7 +118,7 @@ fn qualisys_cameras_are_recovered_from_noisy_scene_points() {
 
 #[test]
 fn too_few_points_for_a_camera_is_named() {
-    let Some(d) = dataset() else { return };
+    let Some(d) = common::dataset("the extrinsics target needs it") else { return };
     let rig = calibration::formats::pose2sim::read(&d.join("calibration/Calib_qualisys.toml")).unwrap();
     let pts = object_points(&d.join("Config.toml"));
     let intr: Vec<_> = rig.cameras.iter().map(|c| (c.intrinsics, c.distortion)).collect();

@@ -3,25 +3,14 @@
 //! set's own Qualisys calibration, not written here; the OpenCV comparison is
 //! `../shared/tools/check-targets intrinsics`.
 
-use std::path::PathBuf;
+mod common;
 
 use calibration::checkerboard::BoardSpec;
 use calibration::image_set::{common_size, detect_all, list_images};
 
-fn dataset() -> Option<PathBuf> {
-    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/datasets/pose2sim-demo");
-    let d = if d.exists() { d } else { PathBuf::from("/work/shared/datasets/pose2sim-demo") };
-    if d.exists() {
-        Some(d)
-    } else {
-        eprintln!("SKIPPED: ../shared/datasets/pose2sim-demo is absent; the full intrinsics check needs it");
-        None
-    }
-}
-
 #[test]
 fn demo_cameras_calibrate_close_to_qualisys() {
-    let Some(d) = dataset() else { return };
+    let Some(d) = common::dataset("the full intrinsics check needs it") else { return };
     let rig = calibration::formats::pose2sim::read(&d.join("calibration/Calib_qualisys.toml")).unwrap();
     let board = BoardSpec::parse("checkerboard:4x7:60mm").unwrap();
     for (cam, qual) in [("cam01", "cam_01"), ("cam02", "cam_02")] {

@@ -14,7 +14,6 @@ fn fixtures() -> PathBuf {
 
 fn dataset() -> Option<PathBuf> {
     let d = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/datasets/pose2sim-demo");
-    let d = if d.exists() { d } else { PathBuf::from("/work/shared/datasets/pose2sim-demo") };
     if d.exists() {
         Some(d)
     } else {
