@@ -16,6 +16,7 @@ pub mod image_set;
 pub mod intrinsics;
 pub mod lm;
 pub mod pnp;
+pub mod refine;
 pub mod rig;
 pub mod scene_points;
 pub mod verify;

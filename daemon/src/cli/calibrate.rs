@@ -11,10 +11,17 @@ use std::time::Instant;
 use anyhow::{Context as _, bail};
 use calibration::checkerboard::BoardSpec;
 use calibration::image_set::{self, ImageDetection};
+use calibration::bundle::Observation;
+use calibration::pnp::Pose;
+use calibration::refine::{ErrorStats, RefineOptions, Refinement};
 use calibration::scene_points::{parse_csv, place_cameras};
-use calibration::{Camera, formats};
-use nalgebra::Vector3;
-use serde_json::json;
+use calibration::{Camera, Rig, formats};
+use nalgebra::{Point2, Vector3};
+use serde_json::{Value, json};
+
+use crate::eval::real::Recording;
+use crate::io::openpose;
+use crate::skeleton::NUM_JOINTS;
 
 /// `hrc-guard calibrate`.
 #[derive(Debug, clap::Args)]
@@ -87,6 +94,35 @@ pub enum CalibrateCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Refine the camera poses (and with --refine-focal the focal lengths) without a board, by a
+    /// bundle adjustment on the keypoints of a person walking through the scene seen by two or more
+    /// cameras. The first camera's pose and the distance between the first two cameras' centres
+    /// are held, so the world frame and its scale stay the rig's.
+    Refine {
+        /// The rig to start from: a native rig file or a pose2sim:/panoptic:/opencv: spec.
+        #[arg(long)]
+        rig: String,
+        /// 2D keypoints: `openpose:<dir>` with one `<camera>_json` folder per camera (also
+        /// `openpose-body25:` / `openpose-body25b:`); the first person of each image is used.
+        #[arg(long)]
+        detections: String,
+        /// Also refine each camera's focal length (fx and fy together, their ratio kept).
+        #[arg(long)]
+        refine_focal: bool,
+        /// Keypoints below this detector confidence are not used.
+        #[arg(long, default_value_t = 0.5)]
+        min_confidence: f64,
+        /// A keypoint is used when its triangulation from the starting rig reprojects within this
+        /// many pixels in two or more cameras.
+        #[arg(long, default_value_t = RefineOptions::default().max_reproj_px)]
+        max_reproj_px: f64,
+        /// Native rig file to write (atomically); defaults to --rig when that is a native file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print one JSON document on stdout instead of the human report.
+        #[arg(long)]
+        json: bool,
+    },
     /// Convert a rig from another tool's format into a native rig file.
     Import {
         /// Source: `pose2sim:<Calib.toml>`, `panoptic:<calibration.json>`, `opencv:<file.yml|json>`
@@ -131,6 +167,10 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
                 (None, Some(points)) => verify_points(&rig, &points, json),
                 _ => bail!("verify: give either --images (with --board and --camera) or --points"),
             }
+        }
+        CalibrateCommand::Refine { rig, detections, refine_focal, min_confidence, max_reproj_px, out, json } => {
+            let opts = RefineOptions { refine_focal, max_reproj_px, ..RefineOptions::default() };
+            refine(&rig, &detections, min_confidence, &opts, out.as_deref(), json)
         }
         CalibrateCommand::Import { from, rig } => {
             let r = load_rig(&from)?;
@@ -531,6 +571,175 @@ fn verify_board(
                 calibration::verify::ERROR_MAGNIFICATION
             );
         }
+    }
+    Ok(())
+}
+
+/// What `refine` found, before anything is written.
+#[derive(Debug, Clone)]
+pub struct RefineOutcome {
+    /// The starting rig with the refined cameras updated.
+    pub rig: Rig,
+    /// Rig index of each refined camera, in solve order (rig order; the first two fix the gauge).
+    pub cameras: Vec<usize>,
+    /// The solver's report; its camera `k` is `rig.cameras[cameras[k]]`.
+    pub refinement: Refinement,
+    /// Keypoints at or above the confidence threshold, before selection.
+    pub keypoints_total: usize,
+}
+
+/// The keypoints of a detections source as tie-point observations for the rig's cameras: one tie
+/// point per frame and joint, first person per image, confidence at or above `min_confidence`.
+/// Returns the rig index of each detections camera (in rig order, the solve order) and the
+/// observations, whose `camera` indexes that list.
+pub fn keypoint_observations(
+    rig: &Rig,
+    detections: &str,
+    min_confidence: f64,
+) -> anyhow::Result<(Vec<usize>, Vec<Observation>)> {
+    if !(0.0..=1.0).contains(&min_confidence) {
+        bail!("--min-confidence {min_confidence}: give a detector confidence between 0 and 1");
+    }
+    let (dir, skeleton) = openpose::parse_spec(detections).map_err(anyhow::Error::msg)?;
+    let cams = openpose::read_cameras(&dir, skeleton)?;
+    let rec = Recording::align(rig, &cams, &dir)?;
+    let mut order: Vec<usize> = (0..rec.cameras.len()).collect();
+    order.sort_by_key(|&k| rec.cameras[k].0);
+    for w in order.windows(2) {
+        let (a, b) = (&rec.cameras[w[0]], &rec.cameras[w[1]]);
+        if a.0 == b.0 {
+            bail!(
+                "{}: detection folders '{}' and '{}' both match rig camera '{}'",
+                dir.display(),
+                a.1,
+                b.1,
+                rig.cameras[a.0].name
+            );
+        }
+    }
+    let mut obs = Vec::new();
+    for (f, frame) in rec.poses.iter().enumerate() {
+        for (slot, &k) in order.iter().enumerate() {
+            for (j, kp) in frame[k].iter().enumerate() {
+                if let Some(kp) = kp.filter(|kp| kp.confidence >= min_confidence) {
+                    obs.push(Observation { camera: slot, point: f * NUM_JOINTS + j, px: Point2::new(kp.x_px, kp.y_px) });
+                }
+            }
+        }
+    }
+    Ok((order.iter().map(|&k| rec.cameras[k].0).collect(), obs))
+}
+
+/// Refines `rig` on the keypoints of `detections` (see [`keypoint_observations`]); nothing is written.
+pub fn refine_rig(
+    rig: &Rig,
+    detections: &str,
+    min_confidence: f64,
+    opts: &RefineOptions,
+) -> anyhow::Result<RefineOutcome> {
+    let (cameras, obs) = keypoint_observations(rig, detections, min_confidence)?;
+    let names: Vec<&str> = cameras.iter().map(|&i| rig.cameras[i].name.as_str()).collect();
+    let intr: Vec<_> = cameras.iter().map(|&i| (rig.cameras[i].intrinsics, rig.cameras[i].distortion)).collect();
+    let poses: Vec<Pose> = cameras
+        .iter()
+        .map(|&i| Pose { rotation: *rig.cameras[i].rotation(), translation_m: rig.cameras[i].translation_m })
+        .collect();
+    let refinement = calibration::refine::refine(&names, &intr, &poses, &obs, opts)
+        .with_context(|| format!("{detections}: the rig is not changed"))?;
+    let mut out = rig.clone();
+    for (&i, c) in cameras.iter().zip(&refinement.cameras) {
+        let cam = &mut out.cameras[i];
+        cam.intrinsics = c.intrinsics;
+        cam.set_rotation(c.pose.rotation);
+        cam.translation_m = c.pose.translation_m;
+    }
+    Ok(RefineOutcome { rig: out, cameras, refinement, keypoints_total: obs.len() })
+}
+
+fn stats_json(s: &ErrorStats) -> Value {
+    json!({"median_px": s.median_px, "mean_px": s.mean_px, "observations": s.count})
+}
+
+fn refine(
+    rig_spec: &str,
+    detections: &str,
+    min_confidence: f64,
+    opts: &RefineOptions,
+    out: Option<&Path>,
+    json_out: bool,
+) -> anyhow::Result<()> {
+    let rig = load_rig(rig_spec).with_context(|| format!("--rig {rig_spec}"))?;
+    // Decide where to write before any work, so a run never ends with nowhere to put its result.
+    let out_path = match (out, split_spec(rig_spec)) {
+        (Some(p), _) => p.to_owned(),
+        (None, (None | Some("native"), p)) => PathBuf::from(p),
+        (None, (Some(k), _)) => bail!("--rig is a {k}: rig; give --out <rig.toml> for the refined native rig"),
+    };
+    let t0 = Instant::now();
+    let o = refine_rig(&rig, detections, min_confidence, opts)?;
+    formats::native::write(&out_path, &o.rig)?;
+    let elapsed_s = t0.elapsed().as_secs_f64();
+    let r = &o.refinement;
+    let cams: Vec<Value> = o
+        .cameras
+        .iter()
+        .zip(&r.cameras)
+        .map(|(&i, c)| {
+            let before = &rig.cameras[i];
+            let after = &o.rig.cameras[i];
+            let rel = before.rotation().inverse() * after.rotation();
+            json!({
+                "camera": before.name,
+                "before": stats_json(&c.before),
+                "after": stats_json(&c.after),
+                "rotation_change_deg": nalgebra::UnitQuaternion::from_rotation_matrix(&rel).angle().to_degrees(),
+                "centre_change_m": (after.centre_world() - before.centre_world()).norm(),
+                "fx_px": [before.intrinsics.fx, after.intrinsics.fx],
+                "fy_px": [before.intrinsics.fy, after.intrinsics.fy],
+            })
+        })
+        .collect();
+    let gauge = format!(
+        "pose of '{}' held; distance between the centres of '{}' and '{}' held",
+        rig.cameras[o.cameras[0]].name, rig.cameras[o.cameras[0]].name, rig.cameras[o.cameras[1]].name
+    );
+    if json_out {
+        let doc = json!({
+            "rig": rig_spec, "out": out_path.display().to_string(), "detections": detections,
+            "gauge": gauge, "refine_focal": opts.refine_focal, "min_confidence": min_confidence,
+            "keypoints_total": o.keypoints_total, "points": r.points, "observations": r.observations.len(),
+            "iterations": r.iterations, "before": stats_json(&r.before), "after": stats_json(&r.after),
+            "cameras": cams, "elapsed_s": elapsed_s,
+        });
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+    } else {
+        println!(
+            "{} joint-frames seen by 2 or more cameras, {} observations used (of {} keypoints), {} iterations,              {elapsed_s:.1} s",
+            r.points,
+            r.observations.len(),
+            o.keypoints_total,
+            r.iterations
+        );
+        println!("gauge: {gauge}");
+        println!("reprojection error, median / mean px (before -> after):");
+        for (c, j) in r.cameras.iter().zip(&cams) {
+            println!(
+                "  {}: {:.2} / {:.2} -> {:.2} / {:.2} ({} observations), moved {:.3} deg, {:.1} mm",
+                j["camera"].as_str().unwrap_or_default(),
+                c.before.median_px,
+                c.before.mean_px,
+                c.after.median_px,
+                c.after.mean_px,
+                c.after.count,
+                j["rotation_change_deg"].as_f64().unwrap_or(f64::NAN),
+                1000.0 * j["centre_change_m"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
+        println!(
+            "  all: {:.2} / {:.2} -> {:.2} / {:.2}",
+            r.before.median_px, r.before.mean_px, r.after.median_px, r.after.mean_px
+        );
+        println!("written to {}", out_path.display());
     }
     Ok(())
 }

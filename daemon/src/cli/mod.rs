@@ -25,7 +25,7 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Field calibration: intrinsics, extrinsics, verify, import, export.
+    /// Field calibration: intrinsics, extrinsics, refine, verify, import, export.
     Calibrate(calibrate::CalibrateArgs),
     /// Check a config file.
     #[command(subcommand)]
