@@ -47,6 +47,15 @@ impl GrayImage {
         Ok(GrayImage { width: w as usize, height: h as usize, data })
     }
 
+    /// Writes the image as an 8-bit gray PNG.
+    pub fn save_png(&self, path: &Path) -> Result<(), ImageError> {
+        let bytes: Vec<u8> = self.data.iter().map(|v| v.round().clamp(0.0, 255.0) as u8).collect();
+        image::GrayImage::from_raw(self.width as u32, self.height as u32, bytes)
+            .expect("width * height pixels")
+            .save(path)
+            .map_err(|e| ImageError { path: path.to_owned(), message: e.to_string() })
+    }
+
     /// The pixel at integer coordinates (no bounds check beyond the slice's).
     #[inline]
     pub fn at(&self, x: usize, y: usize) -> f32 {

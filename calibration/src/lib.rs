@@ -5,6 +5,7 @@
 //! Only declarations and re-exports live here; each concern has its own file.
 #![deny(missing_docs)]
 
+pub mod board_rig;
 pub mod bundle;
 pub mod camera;
 pub mod checkerboard;
@@ -19,6 +20,7 @@ pub mod pnp;
 pub mod refine;
 pub mod rig;
 pub mod scene_points;
+pub mod synth;
 pub mod verify;
 pub mod zhang;
 

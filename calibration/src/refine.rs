@@ -153,7 +153,10 @@ fn refine_point(
                 xp[a] += step;
                 let mut xm = x;
                 xm[a] -= step;
-                j.set_column(a, &((residual(k, d, &poses[c], &xp, &px) - residual(k, d, &poses[c], &xm, &px)) / (2.0 * step)));
+                j.set_column(
+                    a,
+                    &((residual(k, d, &poses[c], &xp, &px) - residual(k, d, &poses[c], &xm, &px)) / (2.0 * step)),
+                );
             }
             h += w * j.transpose() * j;
             g += w * j.transpose() * r;
@@ -164,7 +167,8 @@ fn refine_point(
         };
         let xn = x + step;
         let cn = cost(&xn);
-        if !(cn < c0) {
+        // NaN (a step behind a camera) stops as well as a higher cost.
+        if cn.partial_cmp(&c0) != Some(std::cmp::Ordering::Less) {
             break;
         }
         let done = (c0 - cn) < 1e-10 * c0 || step.norm() < 1e-9;
@@ -369,7 +373,15 @@ impl Adjustment<'_> {
         n
     }
 
-    fn residual_with(&self, k: &Intrinsics, c: usize, r: &Rotation3<f64>, centre: &Point3<f64>, x: &Point3<f64>, px: &Point2<f64>) -> Vector2<f64> {
+    fn residual_with(
+        &self,
+        k: &Intrinsics,
+        c: usize,
+        r: &Rotation3<f64>,
+        centre: &Point3<f64>,
+        x: &Point3<f64>,
+        px: &Point2<f64>,
+    ) -> Vector2<f64> {
         let pose = Pose { rotation: *r, translation_m: -(r * centre.coords) };
         residual(k, &self.cams[c].1, &pose, x, px)
     }
@@ -378,7 +390,10 @@ impl Adjustment<'_> {
         self.obs
             .iter()
             .map(|&(c, p, px)| {
-                huber_cost(residual(&self.intrinsics(s, c), &self.cams[c].1, &Self::pose(s, c), &s.points[p], &px).norm(), self.huber_px)
+                huber_cost(
+                    residual(&self.intrinsics(s, c), &self.cams[c].1, &Self::pose(s, c), &s.points[p], &px).norm(),
+                    self.huber_px,
+                )
             })
             .sum()
     }
@@ -415,7 +430,8 @@ impl Adjustment<'_> {
                     d[a] = 0.0;
                     let kp = Intrinsics { fx: self.cams[c].0.fx * fp.exp(), fy: self.cams[c].0.fy * fp.exp(), ..kin };
                     let km = Intrinsics { fx: self.cams[c].0.fx * fm.exp(), fy: self.cams[c].0.fy * fm.exp(), ..kin };
-                    let col = (self.residual_with(&kp, c, &rp, &cp, &x, &px) - self.residual_with(&km, c, &rm, &cm, &x, &px))
+                    let col = (self.residual_with(&kp, c, &rp, &cp, &x, &px)
+                        - self.residual_with(&km, c, &rm, &cm, &x, &px))
                         / (2.0 * h);
                     jc[(0, a)] = col.x;
                     jc[(1, a)] = col.y;
@@ -430,7 +446,8 @@ impl Adjustment<'_> {
                     xm[a] -= h;
                     jp.set_column(
                         a,
-                        &((residual(&kin, &self.cams[c].1, &pose, &xp, &px) - residual(&kin, &self.cams[c].1, &pose, &xm, &px))
+                        &((residual(&kin, &self.cams[c].1, &pose, &xp, &px)
+                            - residual(&kin, &self.cams[c].1, &pose, &xm, &px))
                             / (2.0 * h)),
                     );
                 }
@@ -590,22 +607,23 @@ pub fn refine(
         }
         let mut adj = adj;
         state.points = sel.iter().map(|(x, _)| *x).collect();
-        adj.obs = sel.iter().enumerate().flat_map(|(p, (_, inl))| inl.iter().map(move |&i| (obs[i].camera, p, obs[i].px))).collect();
+        adj.obs = sel
+            .iter()
+            .enumerate()
+            .flat_map(|(p, (_, inl))| inl.iter().map(move |&i| (obs[i].camera, p, obs[i].px)))
+            .collect();
         iterations += adj.solve(&mut state, opts.max_iterations);
         used = sel.iter().flat_map(|(_, inl)| inl.iter().map(|&i| obs[i])).collect::<Vec<_>>();
     }
     let adj = Adjustment::new(cams, opts.refine_focal, opts.huber_px);
-    let out_cams: Vec<(Intrinsics, Distortion)> = (0..cams.len()).map(|c| (adj.intrinsics(&state, c), cams[c].1)).collect();
+    let out_cams: Vec<(Intrinsics, Distortion)> =
+        (0..cams.len()).map(|c| (adj.intrinsics(&state, c), cams[c].1)).collect();
     let out_poses: Vec<Pose> = (0..cams.len()).map(|c| Adjustment::pose(&state, c)).collect();
     let before = reprojection_errors(cams, poses, &used, opts.huber_px);
     let after = reprojection_errors(&out_cams, &out_poses, &used, opts.huber_px);
     let stats = |errs: &[Option<f64>], c: Option<usize>| {
-        let e: Vec<f64> = used
-            .iter()
-            .zip(errs)
-            .filter(|(o, _)| c.is_none_or(|c| o.camera == c))
-            .filter_map(|(_, e)| *e)
-            .collect();
+        let e: Vec<f64> =
+            used.iter().zip(errs).filter(|(o, _)| c.is_none_or(|c| o.camera == c)).filter_map(|(_, e)| *e).collect();
         ErrorStats::of(&e)
     };
     let cameras = (0..cams.len())

@@ -25,7 +25,9 @@ fn dataset() -> Option<PathBuf> {
 fn intrinsics(images: &Path, camera: &str, rig: &Path) -> anyhow::Result<()> {
     run(CalibrateArgs {
         command: CalibrateCommand::Intrinsics {
-            images: images.to_owned(),
+            images: Some(images.to_owned()),
+            video: None,
+            every: 1.0,
             board: "checkerboard:4x7:60mm".into(),
             camera: camera.into(),
             rig: rig.to_owned(),
@@ -65,7 +67,9 @@ fn a_wrong_board_size_gets_the_corrected_flag() {
     let rig = dir.path().join("rig.toml");
     let e = run(CalibrateArgs {
         command: CalibrateCommand::Intrinsics {
-            images: fixtures(),
+            images: Some(fixtures()),
+            video: None,
+            every: 1.0,
             board: "checkerboard:4x6:60mm".into(),
             camera: "cam01".into(),
             rig: rig.clone(),
@@ -146,7 +150,13 @@ fn extrinsics_place_cameras_from_a_csv() {
     let rig = dir.path().join("rig.toml");
     formats::native::write(&rig, &start).unwrap();
     run(CalibrateArgs {
-        command: CalibrateCommand::Extrinsics { points: points.clone(), rig: rig.clone(), json: true },
+        command: CalibrateCommand::Extrinsics {
+            points: Some(points.clone()),
+            board_images: None,
+            board: None,
+            rig: rig.clone(),
+            json: true,
+        },
     })
     .unwrap();
     let got = formats::native::read(&rig).unwrap();
@@ -158,8 +168,16 @@ fn extrinsics_place_cameras_from_a_csv() {
     let before = std::fs::read(&rig).unwrap();
     let text = std::fs::read_to_string(&points).unwrap().replacen("cam_01_u,cam_01_v", "cam_09_u,cam_09_v", 1);
     std::fs::write(&points, text).unwrap();
-    let e = run(CalibrateArgs { command: CalibrateCommand::Extrinsics { points, rig: rig.clone(), json: true } })
-        .unwrap_err();
+    let e = run(CalibrateArgs {
+        command: CalibrateCommand::Extrinsics {
+            points: Some(points),
+            board_images: None,
+            board: None,
+            rig: rig.clone(),
+            json: true,
+        },
+    })
+    .unwrap_err();
     assert!(e.to_string().contains("cam_09") && e.to_string().contains("calibrate intrinsics"), "{e}");
     assert_eq!(std::fs::read(&rig).unwrap(), before);
 }
@@ -187,4 +205,104 @@ fn export_and_import_round_trip_through_opencv_and_pose2sim() {
     })
     .unwrap_err();
     assert!(e.to_string().contains("import-only"), "{e}");
+}
+
+/// `extrinsics --board-images`: board photos ray-traced through the four Qualisys cameras, one
+/// folder per camera, written to disk and solved through the command; the rig's poses come back
+/// (in the reference board's frame) and a folder the rig lacks is named.
+#[test]
+fn extrinsics_from_a_board_seen_by_several_cameras() {
+    use calibration::checkerboard::BoardSpec;
+    use calibration::synth::{board_tour, render_board};
+    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/pose2sim-demo/calibration/Calib_qualisys.toml");
+    let truth = formats::pose2sim::read(&demo).unwrap();
+    let spec = BoardSpec::parse("checkerboard:4x7:100mm").unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let photos = dir.path().join("board");
+    for (k, pose) in board_tour(&truth.cameras, Vector3::new(-0.4, 0.3, 1.0), &spec).iter().enumerate() {
+        for cam in &truth.cameras {
+            let folder = photos.join(cam.name.replace('_', ""));
+            std::fs::create_dir_all(&folder).unwrap();
+            if let Some(img) = render_board(cam, pose, &spec, 2) {
+                img.save_png(&folder.join(format!("moment{k:02}.png"))).unwrap();
+            }
+        }
+    }
+    // The rig holds the intrinsics only: every camera at the origin.
+    let mut start = truth.clone();
+    for c in &mut start.cameras {
+        c.set_rotation(nalgebra::Rotation3::identity());
+        c.translation_m = Vector3::zeros();
+    }
+    let rig = dir.path().join("rig.toml");
+    formats::native::write(&rig, &start).unwrap();
+    let args = |board_images: PathBuf| CalibrateArgs {
+        command: CalibrateCommand::Extrinsics {
+            points: None,
+            board_images: Some(board_images),
+            board: Some("checkerboard:4x7:100mm".into()),
+            rig: rig.clone(),
+            json: true,
+        },
+    };
+    run(args(photos.clone())).unwrap();
+    let solved = formats::native::read(&rig).unwrap();
+    // Relative poses do not depend on the world frame: camera k seen from camera 0.
+    let rel = |r: &Rig, k: usize| {
+        let (a, b) = (&r.cameras[0], &r.cameras[k]);
+        (b.rotation() * a.rotation().inverse(), (b.centre_world() - a.centre_world()).norm())
+    };
+    for k in 1..4 {
+        let (rs, ds) = rel(&solved, k);
+        let (rt, dt) = rel(&truth, k);
+        let angle = (rs * rt.inverse()).angle().to_degrees();
+        assert!(angle < 0.5, "{}: {angle} deg", truth.cameras[k].name);
+        assert!((ds - dt).abs() < 0.03, "{}: baseline {ds} vs {dt} m", truth.cameras[k].name);
+    }
+    // The world's z points from the reference board towards the first camera (up, for a board laid
+    // on the floor; this tour's boards stand upright, so only camera 0's side is known).
+    assert!(solved.cameras[0].centre_world().z > 0.5, "{}", solved.cameras[0].centre_world());
+    std::fs::create_dir_all(photos.join("cam09")).unwrap();
+    let before = std::fs::read(&rig).unwrap();
+    let e = format!("{:#}", run(args(photos)).unwrap_err());
+    assert!(e.contains("folder 'cam09' matches no camera"), "{e}");
+    assert_eq!(std::fs::read(&rig).unwrap(), before, "a refused run leaves the rig as it was");
+}
+
+/// `intrinsics --video`: the seven cam01 board photos of the Pose2Sim demo made into an H.264 video
+/// at one photo a second; sampled every second, the video gives the same camera as the photos.
+/// A file that is not a video is named. Needs ffmpeg (installed by .ci/run).
+#[test]
+fn intrinsics_from_a_video_of_the_board() {
+    let Some(d) = dataset() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let video = dir.path().join("board.mp4");
+    let st = std::process::Command::new("ffmpeg")
+        .args(["-nostdin", "-v", "error", "-framerate", "1", "-pattern_type", "glob", "-i"])
+        .arg(d.join("calibration/intrinsics/cam01/*.jpg"))
+        .args(["-c:v", "libx264", "-crf", "12", "-pix_fmt", "yuv420p", "-r", "1"])
+        .arg(&video)
+        .status()
+        .expect("ffmpeg is installed (apt-get install ffmpeg)");
+    assert!(st.success());
+    let rig = dir.path().join("rig.toml");
+    let args = |video: PathBuf| CalibrateArgs {
+        command: CalibrateCommand::Intrinsics {
+            images: None,
+            video: Some(video),
+            every: 1.0,
+            board: "checkerboard:4x7:60mm".into(),
+            camera: "cam01".into(),
+            rig: rig.clone(),
+            json: true,
+        },
+    };
+    run(args(video)).unwrap();
+    let cam = formats::native::read(&rig).unwrap().camera("cam01").unwrap().clone();
+    // OpenCV 5.1 on the photos: fx 1671.4; the video's compression costs little.
+    assert!((cam.intrinsics.fx / 1671.4 - 1.0).abs() < 0.005, "fx {}", cam.intrinsics.fx);
+    let bad = dir.path().join("notes.mp4");
+    std::fs::write(&bad, b"not a video").unwrap();
+    let e = format!("{:#}", run(args(bad)).unwrap_err());
+    assert!(e.contains("notes.mp4") && e.contains("ffmpeg could not read it"), "{e}");
 }

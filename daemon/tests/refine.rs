@@ -1,15 +1,21 @@
 //! `hrc-guard calibrate refine` on the bundled real recording (Pose2Sim demo, OpenPose BODY_25B,
 //! 4 cameras, 100 frames): from the Qualisys calibration with cameras 2-4 turned by 1 degree and
-//! moved by 3 cm (seeded), the refinement must bring the reprojection error down to the Qualisys
-//! calibration's own on the same detections and the poses back toward Qualisys'. Bad input (a
-//! camera the rig lacks, too few shared keypoints) is refused with the rig untouched.
+//! moved by 3 cm (seeded), the refinement must more than halve the reprojection error and end no
+//! worse than the Qualisys calibration's own on the same detections. (It ends better: on these
+//! keypoints Qualisys' cam_03 reprojects at 19 px median, so the best-fitting rig is not Qualisys'
+//! and its poses are not the yardstick here; the solver's accuracy against a known answer is the
+//! last test, on keypoints the rig explains exactly.) Bad input (a camera the rig lacks, too few
+//! shared keypoints) is refused with the rig untouched.
 
 use std::path::{Path, PathBuf};
 
-use calibration::refine::{ErrorStats, RefineOptions, reprojection_errors};
+use calibration::bundle::Observation;
+use calibration::pnp::Pose;
+use calibration::refine::{ErrorStats, RefineOptions, refine, reprojection_errors};
 use calibration::{Camera, Rig, formats};
 use hrc_guard::cli::calibrate::{CalibrateArgs, CalibrateCommand, refine_rig, run};
-use nalgebra::{Rotation3, UnitQuaternion, Vector3};
+use hrc_guard::io::trc::{self, TrcAxes};
+use nalgebra::{Point2, Point3, Rotation3, UnitQuaternion, Vector3};
 
 fn demo() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/pose2sim-demo")
@@ -76,7 +82,16 @@ fn refine_brings_a_perturbed_qualisys_rig_back() {
     let deg: f64 = std::env::var("PD").ok().and_then(|s| s.parse().ok()).unwrap_or(1.0);
     let start = perturbed(&truth, deg, deg * 0.03, 7);
     let t0 = std::time::Instant::now();
-    let o = refine_rig(&start, &detections(), 0.5, &RefineOptions { max_iterations: std::env::var("MI").ok().and_then(|s| s.parse().ok()).unwrap_or(100), ..RefineOptions::default() }).unwrap();
+    let o = refine_rig(
+        &start,
+        &detections(),
+        0.5,
+        &RefineOptions {
+            max_iterations: std::env::var("MI").ok().and_then(|s| s.parse().ok()).unwrap_or(100),
+            ..RefineOptions::default()
+        },
+    )
+    .unwrap();
     let elapsed = t0.elapsed().as_secs_f64();
     let r = &o.refinement;
     // The Qualisys calibration's own error, measured the same way on the same observations.
@@ -155,7 +170,7 @@ fn refine_cli_writes_the_out_rig_and_leaves_the_input() {
         command: CalibrateCommand::Refine {
             rig: rig_path.display().to_string(),
             detections: detections(),
-            refine_focal: true,
+            refine_focal: false,
             min_confidence: 0.5,
             max_reproj_px: RefineOptions::default().max_reproj_px,
             out: Some(out_path.clone()),
@@ -166,13 +181,12 @@ fn refine_cli_writes_the_out_rig_and_leaves_the_input() {
     assert_eq!(std::fs::read(&rig_path).unwrap(), before, "--out leaves --rig as it was");
     let refined = formats::native::read(&out_path).unwrap();
     let truth = qualisys();
-    for i in 1..4 {
-        let (rb, _) = pose_error(&start.cameras[i], &truth.cameras[i]);
-        let (ra, _) = pose_error(&refined.cameras[i], &truth.cameras[i]);
-        assert!(ra < 0.5 * rb, "{}: {rb} -> {ra} deg", truth.cameras[i].name);
-        // With --refine-focal the focal lengths stay within 2 % of Qualisys' (the walk constrains them).
-        let f = refined.cameras[i].intrinsics.fx / truth.cameras[i].intrinsics.fx;
-        assert!((f - 1.0).abs() < 0.02, "{}: fx ratio {f}", truth.cameras[i].name);
+    for i in 0..4 {
+        // Without --refine-focal the intrinsics are kept; cameras 2-4 move.
+        assert_eq!(refined.cameras[i].intrinsics, start.cameras[i].intrinsics, "{}", truth.cameras[i].name);
+        if i > 0 {
+            assert_ne!(refined.cameras[i], start.cameras[i], "{}: not refined", truth.cameras[i].name);
+        }
     }
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 2, "no temporary file is left");
 }
@@ -198,8 +212,9 @@ fn refine_in(dir: &Path, rig_path: &Path) -> String {
             json: false,
         },
     })
+    .map(|_| ())
+    .map_err(|e| format!("{e:#}"))
     .unwrap_err()
-    .to_string()
 }
 
 #[test]
@@ -243,4 +258,64 @@ fn too_few_shared_keypoints_are_refused() {
     assert!(e.contains("keypoints camera 'cam_04' shares with other cameras") && e.contains("at least 30"), "{e}");
     assert_eq!(std::fs::read(&rig_path).unwrap(), before);
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().filter(|e| e.as_ref().unwrap().path().is_file()).count(), 1);
+}
+
+/// The solver against a known answer: the joints of Pose2Sim's triangulation of the same walk (real
+/// motion), projected through the Qualisys rig with 1 px of noise, so the rig is exact for these
+/// keypoints. From the perturbed start the poses must come back within 0.1 degree and 1 cm (2 cm
+/// with the focal lengths, started 2 % off, refined too; they must come back within 0.5 %).
+#[test]
+fn refine_recovers_the_rig_from_keypoints_it_explains() {
+    let truth = qualisys();
+    let seq = trc::read(&demo().join("pose-3d/S00_P00_T01_BalancingTrial_0-100.trc"), TrcAxes::Pose2SimYUp).unwrap();
+    let mut rng = Rng(7);
+    let mut gauss = || {
+        let (a, b) = (rng.uniform(), rng.uniform());
+        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+    };
+    let mut obs = Vec::new();
+    let mut point = 0;
+    for (_, _, joints) in &seq.frames {
+        for j in joints.iter().flatten() {
+            let x = Point3::new(j[0], j[1], j[2]);
+            for (c, cam) in truth.cameras.iter().enumerate() {
+                if let Some(q) = cam.project(&x).filter(|q| cam.in_image(q)) {
+                    obs.push(Observation { camera: c, point, px: Point2::new(q.x + gauss(), q.y + gauss()) });
+                }
+            }
+            point += 1;
+        }
+    }
+    let names: Vec<&str> = truth.cameras.iter().map(|c| c.name.as_str()).collect();
+    for refine_focal in [false, true] {
+        let mut start = perturbed(&truth, 1.0, 0.03, 5);
+        if refine_focal {
+            // Focal lengths of cameras 2-4 off by 2 %.
+            for c in start.cameras.iter_mut().skip(1) {
+                c.intrinsics.fx *= 1.02;
+                c.intrinsics.fy *= 1.02;
+            }
+        }
+        let cams: Vec<_> = start.cameras.iter().map(|c| (c.intrinsics, c.distortion)).collect();
+        let poses: Vec<Pose> =
+            start.cameras.iter().map(|c| Pose { rotation: *c.rotation(), translation_m: c.translation_m }).collect();
+        let opts = RefineOptions { refine_focal, ..RefineOptions::default() };
+        let r = refine(&names, &cams, &poses, &obs, &opts).unwrap();
+        eprintln!(
+            "refine_focal {refine_focal}: {} tie points, median {:.2} -> {:.2} px",
+            r.points, r.before.median_px, r.after.median_px
+        );
+        assert!(r.after.median_px < 1.5, "{:?}", r.after);
+        for (i, c) in r.cameras.iter().enumerate() {
+            let t = &truth.cameras[i];
+            let angle = (c.pose.rotation * t.rotation().inverse()).angle().to_degrees();
+            let dist = (c.pose.centre() - t.centre_world()).norm();
+            let f = c.intrinsics.fx / t.intrinsics.fx - 1.0;
+            eprintln!("  {}: {angle:.4} deg, {:.1} mm, fx {:+.2} %", t.name, dist * 1e3, 100.0 * f);
+            // A free focal length trades against depth a little: 2 cm instead of 1 cm.
+            let max_dist = if refine_focal { 0.02 } else { 0.01 };
+            assert!(angle < 0.1 && dist < max_dist, "{}: {angle} deg, {dist} m", t.name);
+            assert!(f.abs() < 0.005, "{}: fx off by {:.2} %", t.name, 100.0 * f);
+        }
+    }
 }

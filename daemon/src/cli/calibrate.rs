@@ -9,9 +9,9 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context as _, bail};
+use calibration::bundle::Observation;
 use calibration::checkerboard::BoardSpec;
 use calibration::image_set::{self, ImageDetection};
-use calibration::bundle::Observation;
 use calibration::pnp::Pose;
 use calibration::refine::{ErrorStats, RefineOptions, Refinement};
 use calibration::scene_points::{parse_csv, place_cameras};
@@ -38,8 +38,15 @@ pub enum CalibrateCommand {
     /// them into the rig file.
     Intrinsics {
         /// Folder of board photos (.jpg, .jpeg, .png) from this camera, all at one resolution.
+        #[arg(long, conflicts_with = "video", required_unless_present = "video")]
+        images: Option<PathBuf>,
+        /// A video of the board from this camera instead (any format the system's ffmpeg reads);
+        /// one frame is taken every --every seconds.
         #[arg(long)]
-        images: PathBuf,
+        video: Option<PathBuf>,
+        /// Seconds between the frames taken from --video.
+        #[arg(long, default_value_t = 1.0)]
+        every: f64,
         /// The board: `checkerboard:<cols>x<rows>:<square>`, counting inner corners, e.g.
         /// `checkerboard:4x7:60mm`.
         #[arg(long)]
@@ -54,13 +61,22 @@ pub enum CalibrateCommand {
         #[arg(long)]
         json: bool,
     },
-    /// Place every camera of the rig in the world (the robot's frame) from surveyed scene points:
-    /// PnP per camera, then a joint bundle adjustment. Intrinsics must be in the rig already.
+    /// Place every camera of the rig in the world (the robot's frame), either from surveyed scene
+    /// points (--points: PnP per camera, then a joint bundle adjustment) or from a checkerboard seen
+    /// by several cameras at once (--board-images with --board: one folder per camera, photos of
+    /// one moment sharing a file name; the board of the first camera's first shared photo defines
+    /// the world). Intrinsics must be in the rig already.
     Extrinsics {
         /// CSV: `point,x_m,y_m,z_m,<camera>_u,<camera>_v,...`, one row per point; empty x,y,z for
         /// a tie point seen by two or more cameras; empty u,v where a camera does not see it.
+        #[arg(long, conflicts_with = "board_images", required_unless_present = "board_images")]
+        points: Option<PathBuf>,
+        /// Folder with one sub-folder per camera (named as in the rig) of synchronised board photos.
+        #[arg(long, requires = "board")]
+        board_images: Option<PathBuf>,
+        /// The board in the photos, e.g. `checkerboard:4x7:60mm` (one odd and one even count).
         #[arg(long)]
-        points: PathBuf,
+        board: Option<String>,
         /// Native rig file holding the cameras' intrinsics; their poses are updated.
         #[arg(long)]
         rig: PathBuf,
@@ -148,10 +164,22 @@ pub enum CalibrateCommand {
 /// Runs a calibration subcommand.
 pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
     match args.command {
-        CalibrateCommand::Intrinsics { images, board, camera, rig, json } => {
-            intrinsics(&images, &board, &camera, &rig, json)
+        CalibrateCommand::Intrinsics { images, video, every, board, camera, rig, json } => match (images, video) {
+            (Some(images), None) => intrinsics(&images, &board, &camera, &rig, json),
+            (None, Some(video)) => {
+                let frames = tempfile::tempdir().context("cannot make a folder for the video's frames")?;
+                sample_video(&video, every, frames.path())?;
+                intrinsics(frames.path(), &board, &camera, &rig, json)
+            }
+            _ => bail!("intrinsics: give either --images or --video"),
+        },
+        CalibrateCommand::Extrinsics { points, board_images, board, rig, json } => {
+            match (points, board_images, board) {
+                (Some(points), None, _) => extrinsics(&points, &rig, json),
+                (None, Some(dir), Some(board)) => extrinsics_board(&dir, &board, &rig, json),
+                _ => bail!("extrinsics: give either --points, or --board-images with --board"),
+            }
         }
-        CalibrateCommand::Extrinsics { points, rig, json } => extrinsics(&points, &rig, json),
         CalibrateCommand::Verify { rig, images, board, camera, points, out, json } => {
             let rig_spec = rig;
             let rig = load_rig(&rig_spec)?;
@@ -362,6 +390,45 @@ fn intrinsics(images: &Path, board: &str, name: &str, rig_path: &Path, json_out:
     Ok(())
 }
 
+/// Writes one frame every `every_s` seconds of `video` into `out` as PNGs named by their time
+/// (`<video>@<t>s.png`), through the system's ffmpeg.
+fn sample_video(video: &Path, every_s: f64, out: &Path) -> anyhow::Result<()> {
+    if !(every_s.is_finite() && every_s > 0.0) {
+        bail!("--every {every_s}: give the seconds between frames, a positive number");
+    }
+    if !video.is_file() {
+        bail!("--video {}: no such file", video.display());
+    }
+    let run = std::process::Command::new("ffmpeg")
+        .args(["-nostdin", "-v", "error", "-i"])
+        .arg(video)
+        .args(["-vf", &format!("fps=1/{every_s}"), "-f", "image2"])
+        .arg(out.join("frame%05d.png"))
+        .output();
+    let run = match run {
+        Ok(r) => r,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            bail!("--video needs ffmpeg, which is not installed: `apt-get install ffmpeg` (or give --images)")
+        }
+        Err(e) => return Err(e).context("cannot start ffmpeg"),
+    };
+    let stem = video.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let mut frames: Vec<PathBuf> = std::fs::read_dir(out)?.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    frames.sort();
+    if !run.status.success() || frames.is_empty() {
+        bail!(
+            "--video {}: ffmpeg could not read it ({}): {}",
+            video.display(),
+            run.status,
+            String::from_utf8_lossy(&run.stderr).trim()
+        );
+    }
+    for (k, f) in frames.iter().enumerate() {
+        std::fs::rename(f, out.join(format!("{stem}@{:.1}s.png", k as f64 * every_s)))?;
+    }
+    Ok(())
+}
+
 fn read_scene(points: &Path) -> anyhow::Result<calibration::scene_points::SceneCsv> {
     let text = std::fs::read_to_string(points).with_context(|| format!("{}: cannot read", points.display()))?;
     parse_csv(points, &text).map_err(anyhow::Error::msg)
@@ -448,6 +515,128 @@ fn extrinsics(points: &Path, rig_path: &Path, json_out: bool) -> anyhow::Result<
                 p.rms_px
             );
         }
+    }
+    Ok(())
+}
+
+/// `extrinsics --board-images`: board photos per camera, matched by file name across cameras.
+fn extrinsics_board(dir: &Path, board: &str, rig_path: &Path, json_out: bool) -> anyhow::Result<()> {
+    let spec = parse_board(board)?;
+    let mut rig = formats::native::read(rig_path).with_context(|| "--rig: the rig file is not updated")?;
+    let mut folders: Vec<(usize, PathBuf)> = Vec::new();
+    let entries =
+        std::fs::read_dir(dir).with_context(|| format!("--board-images {}: cannot read the folder", dir.display()))?;
+    for e in entries {
+        let path = e?.path();
+        if !path.is_dir() {
+            continue;
+        }
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let Some(i) = rig.index_of_loose(&name) else {
+            let known: Vec<&str> = rig.cameras.iter().map(|c| c.name.as_str()).collect();
+            bail!(
+                "{}: folder '{name}' matches no camera of the rig {} (cameras: {}); name each folder after its camera",
+                dir.display(),
+                rig_path.display(),
+                known.join(", ")
+            );
+        };
+        if let Some((_, other)) = folders.iter().find(|(j, _)| *j == i) {
+            bail!(
+                "{}: folders '{}' and '{name}' both match camera '{}'",
+                dir.display(),
+                other.display(),
+                rig.cameras[i].name
+            );
+        }
+        folders.push((i, path));
+    }
+    folders.sort();
+    if folders.len() < 2 {
+        bail!(
+            "{}: {} camera folder(s); a board seen by several cameras needs one folder per camera, at least two",
+            dir.display(),
+            folders.len()
+        );
+    }
+    // Moments are file stems shared across folders.
+    let mut stems: Vec<String> = Vec::new();
+    let mut views = Vec::new();
+    let mut per_camera = Vec::new();
+    for (slot, (i, folder)) in folders.iter().enumerate() {
+        let dets = detect_folder(folder, &spec)?;
+        let mut found = 0;
+        let mut report = Vec::new();
+        for d in &dets {
+            let stem = d.path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+            let frame = match stems.iter().position(|s| *s == stem) {
+                Some(f) => f,
+                None => {
+                    stems.push(stem.clone());
+                    stems.len() - 1
+                }
+            };
+            let mut reason = d.reason.clone();
+            if let Some(c) = &d.corners {
+                let img = calibration::gray::GrayImage::load(&d.path)?;
+                match calibration::board_rig::orient_by_colour(&img, &spec, c) {
+                    Ok(corners) => {
+                        views.push(calibration::board_rig::BoardView { camera: slot, frame, corners });
+                        found += 1;
+                    }
+                    Err(e) => bail!("--board {board}: {e}"),
+                }
+            }
+            if reason.is_none() && d.corners.is_none() {
+                reason = Some("no board".into());
+            }
+            report.push(json!({"file": d.file_name(), "found": d.corners.is_some(), "reason": reason}));
+        }
+        per_camera.push((*i, found, dets.len(), report));
+    }
+    let names: Vec<String> = folders.iter().map(|(i, _)| rig.cameras[*i].name.clone()).collect();
+    let cams: Vec<_> = folders.iter().map(|(i, _)| (rig.cameras[*i].intrinsics, rig.cameras[*i].distortion)).collect();
+    let t0 = Instant::now();
+    let placed = calibration::board_rig::place_from_board(&spec, &names, &cams, &views)
+        .with_context(|| format!("{}: the rig file is not changed", dir.display()))?;
+    for ((i, _), p) in folders.iter().zip(&placed.cameras) {
+        rig.cameras[*i].set_rotation(p.pose.rotation);
+        rig.cameras[*i].translation_m = p.pose.translation_m;
+    }
+    formats::native::write(rig_path, &rig)?;
+    let elapsed_s = t0.elapsed().as_secs_f64();
+    let reference = format!("{} as seen by {}", stems[placed.reference_frame], names[0]);
+    if json_out {
+        let cams: Vec<_> = per_camera
+            .iter()
+            .zip(&placed.cameras)
+            .map(|((i, found, total, report), p)| {
+                let c = &rig.cameras[*i];
+                let centre = c.centre_world();
+                json!({"camera": c.name, "rms_px": p.rms_px, "views_used": p.views, "images_found": found,
+                       "images_total": total, "images": report, "centre_m": [centre.x, centre.y, centre.z],
+                       "rotation_rodrigues": c.rodrigues().as_slice(), "translation_m": c.translation_m.as_slice()})
+            })
+            .collect();
+        let doc = json!({"rig": rig_path.display().to_string(), "world": reference, "rms_px": placed.rms_px,
+                         "moments_used": placed.frames_used, "cameras": cams, "elapsed_s": elapsed_s});
+        println!("{}", serde_json::to_string_pretty(&doc)?);
+    } else {
+        println!("world frame: the board in {reference} (origin at its first inner corner, z towards the cameras)");
+        for ((i, found, total, _), p) in per_camera.iter().zip(&placed.cameras) {
+            let c = &rig.cameras[*i];
+            let centre = c.centre_world();
+            println!(
+                "{}: board in {found} of {total} photos, {} used, reprojection RMS {:.2} px, centre at ({:.3}, {:.3}, {:.3}) m",
+                c.name, p.views, p.rms_px, centre.x, centre.y, centre.z
+            );
+        }
+        println!(
+            "{} moments used, RMS {:.2} px over all corners; written to {}",
+            placed.frames_used,
+            placed.rms_px,
+            rig_path.display()
+        );
     }
     Ok(())
 }
@@ -622,7 +811,11 @@ pub fn keypoint_observations(
         for (slot, &k) in order.iter().enumerate() {
             for (j, kp) in frame[k].iter().enumerate() {
                 if let Some(kp) = kp.filter(|kp| kp.confidence >= min_confidence) {
-                    obs.push(Observation { camera: slot, point: f * NUM_JOINTS + j, px: Point2::new(kp.x_px, kp.y_px) });
+                    obs.push(Observation {
+                        camera: slot,
+                        point: f * NUM_JOINTS + j,
+                        px: Point2::new(kp.x_px, kp.y_px),
+                    });
                 }
             }
         }
@@ -699,6 +892,19 @@ fn refine(
             })
         })
         .collect();
+    // One person walking constrains focal length against depth only weakly (measured on the demo
+    // walk: up to 11 %), so a large change is flagged rather than trusted.
+    for &i in &o.cameras {
+        let ratio = o.rig.cameras[i].intrinsics.fx / rig.cameras[i].intrinsics.fx;
+        if (ratio - 1.0).abs() > 0.03 {
+            tracing::warn!(
+                "camera {}: focal length changed by {:+.1} %; a walk constrains it weakly: check it with \
+                 `calibrate intrinsics` on board photos before trusting it",
+                rig.cameras[i].name,
+                100.0 * (ratio - 1.0)
+            );
+        }
+    }
     let gauge = format!(
         "pose of '{}' held; distance between the centres of '{}' and '{}' held",
         rig.cameras[o.cameras[0]].name, rig.cameras[o.cameras[0]].name, rig.cameras[o.cameras[1]].name
@@ -714,7 +920,7 @@ fn refine(
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
         println!(
-            "{} joint-frames seen by 2 or more cameras, {} observations used (of {} keypoints), {} iterations,              {elapsed_s:.1} s",
+            "{} joint-frames seen by 2 or more cameras, {} observations used (of {} keypoints), {} iterations, {elapsed_s:.1} s",
             r.points,
             r.observations.len(),
             o.keypoints_total,
