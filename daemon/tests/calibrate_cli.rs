@@ -22,6 +22,18 @@ fn dataset() -> Option<PathBuf> {
     }
 }
 
+/// `truth` with every camera at the origin (intrinsics only), written as `rig.toml` in `dir`.
+fn unplaced_rig(truth: &Rig, dir: &Path) -> PathBuf {
+    let mut start = truth.clone();
+    for c in &mut start.cameras {
+        c.set_rotation(nalgebra::Rotation3::identity());
+        c.translation_m = Vector3::zeros();
+    }
+    let rig = dir.join("rig.toml");
+    formats::native::write(&rig, &start).unwrap();
+    rig
+}
+
 fn intrinsics(images: &Path, camera: &str, rig: &Path) -> anyhow::Result<()> {
     run(CalibrateArgs {
         command: CalibrateCommand::Intrinsics {
@@ -141,14 +153,7 @@ fn extrinsics_place_cameras_from_a_csv() {
     }
     let points = dir.path().join("scene.csv");
     std::fs::write(&points, csv).unwrap();
-    // The rig knows the intrinsics only: poses at zero.
-    let mut start = truth.clone();
-    for c in &mut start.cameras {
-        c.set_rotation(nalgebra::Rotation3::identity());
-        c.translation_m = Vector3::zeros();
-    }
-    let rig = dir.path().join("rig.toml");
-    formats::native::write(&rig, &start).unwrap();
+    let rig = unplaced_rig(&truth, dir.path());
     run(CalibrateArgs {
         command: CalibrateCommand::Extrinsics {
             points: Some(points.clone()),
@@ -228,14 +233,7 @@ fn extrinsics_from_a_board_seen_by_several_cameras() {
             }
         }
     }
-    // The rig holds the intrinsics only: every camera at the origin.
-    let mut start = truth.clone();
-    for c in &mut start.cameras {
-        c.set_rotation(nalgebra::Rotation3::identity());
-        c.translation_m = Vector3::zeros();
-    }
-    let rig = dir.path().join("rig.toml");
-    formats::native::write(&rig, &start).unwrap();
+    let rig = unplaced_rig(&truth, dir.path());
     let args = |board_images: PathBuf| CalibrateArgs {
         command: CalibrateCommand::Extrinsics {
             points: None,
