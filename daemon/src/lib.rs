@@ -11,3 +11,4 @@ pub mod rng;
 pub mod safety;
 pub mod sim;
 pub mod skeleton;
+pub mod tracking;

@@ -5,7 +5,7 @@ use anyhow::{Context, Result, bail};
 use calibration::RigSource;
 use clap::{Args, Subcommand};
 
-use crate::eval::{progress, real, simulated};
+use crate::eval::{multi_person, progress, real, simulated};
 use crate::fusion::{FusionConfig, Motion};
 use crate::io::{openpose, panoptic_gt, trc};
 use crate::sim::SimConfig;
@@ -62,6 +62,13 @@ pub struct FusionArgs {
     /// Motion model: random-walk, or drift:<smoothing> (random walk around the estimated velocity).
     #[arg(long)]
     pub motion: Option<String>,
+    /// Multi-person mode: every person's detections in a camera go to the tracker together,
+    /// unlabelled (shuffled, in simulated mode); the report gains `multi_person`.
+    #[arg(long)]
+    pub hide_identities: bool,
+    /// Multi-person mode: tracks in the pool (the most people tracked at once).
+    #[arg(long, default_value_t = 4)]
+    pub max_people: usize,
     /// Print one JSON document instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -117,6 +124,11 @@ pub fn fusion_config(a: &FusionArgs) -> Result<FusionConfig> {
     Ok(cfg)
 }
 
+/// The tracker settings from the defaults and the command line.
+fn tracker_config(a: &FusionArgs) -> crate::tracking::TrackerConfig {
+    crate::tracking::TrackerConfig { max_tracks: a.max_people, ..Default::default() }
+}
+
 fn fusion(a: FusionArgs) -> Result<()> {
     let source = RigSource::parse(&a.rig).map_err(anyhow::Error::msg)?;
     let mut rig = source.load()?;
@@ -144,13 +156,25 @@ fn fusion(a: FusionArgs) -> Result<()> {
             let bar = progress(frames.len() as u64, "fusing");
             let results = simulated::run(&rig, &frames, sim, &cfg, &bar);
             bar.finish_and_clear();
+            let multi = if a.hide_identities {
+                let bar = progress(frames.len() as u64, "tracking");
+                let m = multi_person::run_simulated(&rig, &frames, sim, &cfg, &tracker_config(&a), &bar)?;
+                bar.finish_and_clear();
+                Some(m)
+            } else {
+                None
+            };
             let bodies = frames
                 .iter()
                 .flat_map(|f| f.bodies.iter().map(|b| b.0))
                 .collect::<std::collections::BTreeSet<_>>()
                 .len();
             let cams: Vec<String> = rig.cameras.iter().map(|c| c.name.clone()).collect();
-            simulated::report(&results, &cams, &sim, frames.len(), bodies, &cfg)
+            let mut doc = simulated::report(&results, &cams, &sim, frames.len(), bodies, &cfg);
+            if let Some(m) = multi {
+                doc["multi_person"] = m.to_json();
+            }
+            doc
         }
         (None, Some(det)) => {
             let (dir, skeleton) = openpose::parse_spec(det).map_err(anyhow::Error::msg)?;
@@ -184,7 +208,19 @@ fn fusion(a: FusionArgs) -> Result<()> {
             }
             let runs = real::run(&rig, &rec, fps, &cfg);
             let ref_track: Option<real::Track> = reference.map(|r| r.frames.into_iter().map(|f| f.2).collect());
-            real::report(&rig, &rec, &runs, ref_track.as_ref())
+            let mut doc = real::report(&rig, &rec, &runs, ref_track.as_ref());
+            if a.hide_identities {
+                let aligned: Vec<(usize, &openpose::OpenPoseCamera)> =
+                    rec.cameras.iter().map(|(i, _)| *i).zip(cams.iter()).collect();
+                let m = multi_person::run_real(&rig, &aligned, fps, &cfg, &tracker_config(&a))?;
+                let mut j = m.to_json();
+                if let Some(r) = &ref_track {
+                    j["main_track_ref_distance_median_mm"] =
+                        crate::eval::num(crate::eval::median(&real::distances_mm(&m.main_positions(), r)));
+                }
+                doc["multi_person"] = j;
+            }
+            doc
         }
         _ => bail!("give either --gt (simulated mode) or --detections (real mode)"),
     };
@@ -218,6 +254,9 @@ fn print_table(doc: &serde_json::Value) {
                 );
             }
         }
+    }
+    if let Some(m) = doc.get("multi_person") {
+        println!("multi_person     {m}");
     }
     if let Some(r) = doc.get("reference") {
         println!("{:16} reprojection median {} px", "reference", f(&r["reproj_median_px"]));

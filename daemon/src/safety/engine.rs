@@ -44,10 +44,16 @@ impl Engine {
 
     /// Decides one frame.
     pub fn decide(&mut self, input: &DecisionInput<'_>) -> Decision {
+        self.decide_with(input, None)
+    }
+
+    /// Decides one frame with a fault found upstream of the engine (the multi-person tracker's
+    /// [`crate::tracking::doubt_fault`]), which stops like the engine's own faults and ranks after them.
+    pub fn decide_with(&mut self, input: &DecisionInput<'_>, upstream: Option<Fault>) -> Decision {
         let now = input.timestamp_ns;
         let reset_edge = input.manual_reset && !self.reset_was_high;
         self.reset_was_high = input.manual_reset;
-        let fault = self.monitor.check(&self.cfg, input);
+        let fault = self.monitor.check(&self.cfg, input).or(upstream);
         self.speeds.update(now, self.cfg.separation.speed_window_ms, input.persons);
         let a = assess(&self.cfg, &self.speeds, input);
         let (engage, release) = match fault.or(a.low_confidence) {

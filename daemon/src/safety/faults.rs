@@ -68,8 +68,20 @@ pub enum Fault {
         /// Their confidence.
         confidence: f64,
     },
-    /// More people than can be tracked.
+    /// More people than can be tracked (more than the engine takes, a full track pool near the
+    /// robot, or more than the 2D stage reports in a camera).
     TooManyPersons,
+    /// A person near the robot that the tracker cannot associate with a track (seen by one camera
+    /// only, or not yet confirmed by two).
+    UnassociatedPerson {
+        /// The camera that sees them.
+        camera: u8,
+    },
+    /// A track jumped farther than a body moves (a gross association error); it was ended.
+    TrackJump {
+        /// The track's id.
+        person_id: u32,
+    },
     /// An input value that cannot be used (non-finite number, negative variance, duplicate id).
     InvalidInput {
         /// What was wrong.
@@ -94,6 +106,8 @@ impl Fault {
             Fault::PoseStale { .. } => "pose_stale",
             Fault::LowPoseConfidence { .. } => "low_pose_confidence",
             Fault::TooManyPersons => "too_many_persons",
+            Fault::UnassociatedPerson { .. } => "unassociated_person",
+            Fault::TrackJump { .. } => "track_jump",
             Fault::InvalidInput { .. } => "invalid_input",
         }
     }
