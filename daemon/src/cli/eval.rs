@@ -213,12 +213,7 @@ fn fusion(a: FusionArgs) -> Result<()> {
                 let aligned: Vec<(usize, &openpose::OpenPoseCamera)> =
                     rec.cameras.iter().map(|(i, _)| *i).zip(cams.iter()).collect();
                 let m = multi_person::run_real(&rig, &aligned, fps, &cfg, &tracker_config(&a))?;
-                let mut j = m.to_json();
-                if let Some(r) = &ref_track {
-                    j["main_track_ref_distance_median_mm"] =
-                        crate::eval::num(crate::eval::median(&real::distances_mm(&m.main_positions(), r)));
-                }
-                doc["multi_person"] = j;
+                doc["multi_person"] = m.to_json(ref_track.as_deref());
             }
             doc
         }

@@ -238,21 +238,37 @@ impl RealRun {
         self.tracks.iter().max_by_key(|t| t.frames)
     }
 
-    /// The main track's joints per frame (`None` joints where it was not live).
-    pub fn main_positions(&self) -> Vec<Positions> {
-        let id = self.main_track().map(|t| t.id);
+    /// A track's joints per frame (`None` joints where it was not live).
+    pub fn positions_of(&self, id: u32) -> Vec<Positions> {
+        let id = Some(id);
         self.poses
             .iter()
             .map(|f| f.iter().find(|(i, _)| Some(*i) == id).map(|(_, p)| *p).unwrap_or([None; NUM_JOINTS]))
             .collect()
     }
 
-    /// JSON summary.
-    pub fn to_json(&self) -> Value {
+    /// Each track's median 3D distance to a reference track (the peer's reconstruction of the
+    /// participant), mm, over the frames both have.
+    pub fn distances_to_mm(&self, reference: &[Positions]) -> Vec<(u32, f64)> {
+        let r = reference.to_vec();
+        self.tracks.iter().map(|t| (t.id, median(&super::real::distances_mm(&self.positions_of(t.id), &r)))).collect()
+    }
+
+    /// JSON summary; with a reference, each track's median distance to it and the participant's
+    /// track (the nearest).
+    pub fn to_json(&self, reference: Option<&[Positions]>) -> Value {
         let main = self.main_track();
+        let d = reference.map(|r| self.distances_to_mm(r)).unwrap_or_default();
+        let participant = d.iter().filter(|x| x.1.is_finite()).min_by(|a, b| a.1.total_cmp(&b.1)).copied();
         json!({
             "tracks_created": self.tracks.len(),
-            "tracks": self.tracks.iter().map(|t| json!({"id": t.id, "first_frame": t.first_frame, "last_frame": t.last_frame, "frames": t.frames})).collect::<Vec<_>>(),
+            "tracks": self.tracks.iter().map(|t| {
+                let dist = d.iter().find(|x| x.0 == t.id).map(|x| num(x.1)).unwrap_or(Value::Null);
+                json!({"id": t.id, "first_frame": t.first_frame, "last_frame": t.last_frame, "frames": t.frames, "ref_distance_median_mm": dist})
+            }).collect::<Vec<_>>(),
+            "participant_track": participant.map(|p| p.0),
+            "participant_ref_distance_median_mm": participant.map(|p| num(p.1)).unwrap_or(Value::Null),
+            "participant_track_frames": participant.and_then(|p| self.tracks.iter().find(|t| t.id == p.0)).map(|t| t.frames),
             "frames": self.frames,
             "main_track_frames": main.map(|t| t.frames).unwrap_or(0),
             "frames_with_unassociated_person": self.frames_with_unassociated,
