@@ -1,32 +1,34 @@
 //! The fusion hot path allocates nothing after start-up: a counting global allocator watches the
 //! particle filter fuse real-geometry frame sets (Panoptic rig, simulated detections with noise,
 //! dropout and outliers, so every branch — init, weighting, resampling, re-initialisation, loss —
-//! runs) and must see zero allocations on this thread once the filter is built.
+//! runs) and must see zero allocations on this thread once the filter is built; likewise the
+//! multi-person tracker (association, births, deaths and every track's filter).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use calibration::RigSource;
 use hrc_guard::fusion::{Fusion, FusionConfig, ParticleFilter};
 use hrc_guard::io::panoptic_gt;
 use hrc_guard::sim::{SimConfig, Simulator};
 use hrc_guard::skeleton::{EMPTY_POSE2D, Pose2D};
+use hrc_guard::tracking::{CameraPersons, Tracker, TrackerConfig};
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 thread_local! {
     // const-initialised: reading it never allocates, so the allocator may consult it.
     static COUNTING: Cell<bool> = const { Cell::new(false) };
+    // Per thread, so tests running in parallel do not count each other's allocations.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
 }
 
 // SAFETY: every call is forwarded unchanged to the system allocator; the wrapper only counts,
-// through an atomic and a const thread-local that never allocate.
+// through const thread-locals that never allocate.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         if COUNTING.with(Cell::get) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+            ALLOCATIONS.with(|n| n.set(n.get() + 1));
         }
         // SAFETY: the caller's contract for `alloc` is passed on as is.
         unsafe { System.alloc(layout) }
@@ -37,7 +39,7 @@ unsafe impl GlobalAlloc for Counting {
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
         if COUNTING.with(Cell::get) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+            ALLOCATIONS.with(|n| n.set(n.get() + 1));
         }
         // SAFETY: as for `alloc` and `dealloc`.
         unsafe { System.realloc(ptr, layout, new_size) }
@@ -48,11 +50,11 @@ unsafe impl GlobalAlloc for Counting {
 static GLOBAL: Counting = Counting;
 
 fn counted<T>(f: impl FnOnce() -> T) -> (T, usize) {
-    ALLOCATIONS.store(0, Ordering::Relaxed);
+    ALLOCATIONS.with(|n| n.set(0));
     COUNTING.with(|c| c.set(true));
     let out = f();
     COUNTING.with(|c| c.set(false));
-    (out, ALLOCATIONS.load(Ordering::Relaxed))
+    (out, ALLOCATIONS.with(Cell::get))
 }
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/panoptic-band1");
@@ -102,4 +104,45 @@ fn particle_filter_updates_allocate_nothing_after_start_up() {
     assert!(estimates.0 > 100, "the filter must actually track ({} joint estimates)", estimates.0);
     assert!(estimates.1 > 0, "the gap must make the joints lost, so restarts are exercised too");
     assert_eq!(allocations, 0, "the fusion hot path allocated {allocations} times");
+}
+
+#[test]
+fn multi_person_tracking_allocates_nothing_after_start_up() {
+    let rig = RigSource::Panoptic(format!("{DATA}/calibration_160906_band1_hd.json").into()).load().unwrap();
+    let rig = rig.select(&["00_03", "00_06", "00_12", "00_23"]).unwrap();
+    let frames = panoptic_gt::read_dir(format!("{DATA}/hdPose3d_stage1_coco19").as_ref()).unwrap();
+    let mut sim = Simulator::new(SimConfig { noise_px: 3.0, dropout: 0.2, outliers: 0.05, seed: 4 });
+    // All three people in every camera, listed in reverse; a gap of empty frame sets ends every
+    // track, and the people are born again after it: births, deaths, association and fusion all
+    // run inside the counted section.
+    let mut sets: Vec<Vec<CameraPersons>> = Vec::new();
+    let looped = frames.iter().chain(frames.iter().rev()).chain(frames.iter()).chain(frames.iter().rev());
+    for (i, f) in looped.enumerate() {
+        let t = i as u64 * 33_366_700;
+        let mut set: Vec<CameraPersons> = (0..rig.cameras.len()).map(|_| CameraPersons::empty(t)).collect();
+        if !(20..60).contains(&i) {
+            for (_, truth) in f.bodies.iter().rev() {
+                for (c, cam) in rig.cameras.iter().enumerate() {
+                    set[c].push(sim.detect(cam, truth));
+                }
+            }
+        }
+        sets.push(set);
+    }
+    let mut tracker = Tracker::new(&rig, TrackerConfig::default(), FusionConfig::default(), || ()).unwrap();
+    tracker.update(&sets[0]);
+    let (counts, allocations) = counted(|| {
+        let (mut births, mut deaths, mut track_frames) = (0, 0, 0);
+        for set in &sets[1..] {
+            let r = tracker.update(set);
+            births += r.births;
+            deaths += r.deaths;
+            track_frames += tracker.tracks().iter().filter(|t| t.is_live()).count();
+        }
+        (births, deaths, track_frames)
+    });
+    assert!(counts.0 >= 6, "people must be born before and after the gap: {counts:?}");
+    assert!(counts.1 >= 3, "the gap must end the tracks: {counts:?}");
+    assert!(counts.2 > 100, "{counts:?}");
+    assert_eq!(allocations, 0, "the tracking hot path allocated {allocations} times");
 }

@@ -91,7 +91,12 @@ pub fn shuffle<T>(v: &mut [T], rng: &mut Rng) {
 
 /// Live tracks' (id, joints) after a frame set.
 fn live<S: crate::tracking::PersonSlot>(tracker: &Tracker<S>) -> Vec<(u32, Positions)> {
-    tracker.tracks().iter().filter(|t| t.is_live()).map(|t| (t.id(), t.pose().joints.map(|j| j.map(|j| j.position_m)))).collect()
+    tracker
+        .tracks()
+        .iter()
+        .filter(|t| t.is_live())
+        .map(|t| (t.id(), t.pose().joints.map(|j| j.map(|j| j.position_m))))
+        .collect()
 }
 
 /// Greedy one-to-one matching of tracks to people by MPJPE under the gate: (track, person, m).
@@ -291,7 +296,13 @@ pub fn run_real(
         cams.iter().flat_map(|(_, c)| c.frames.iter().map(|f| f.frame)).collect::<BTreeSet<_>>().into_iter().collect();
     let first = numbers.first().copied().unwrap_or(0);
     let mut frame: Vec<CameraPersons> = (0..rig.cameras.len()).map(|_| CameraPersons::empty(0)).collect();
-    let mut run = RealRun { tracks: Vec::new(), poses: Vec::new(), frames_with_unassociated: 0, micros: Vec::new(), frames: numbers.len() };
+    let mut run = RealRun {
+        tracks: Vec::new(),
+        poses: Vec::new(),
+        frames_with_unassociated: 0,
+        micros: Vec::new(),
+        frames: numbers.len(),
+    };
     for (i, n) in numbers.iter().enumerate() {
         let t_ns = ((n - first) as f64 * 1e9 / fps).round() as u64;
         frame.iter_mut().for_each(|c| c.reset(t_ns));

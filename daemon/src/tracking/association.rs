@@ -61,7 +61,10 @@ impl Default for AssociationConfig {
 
 /// Joints of a 2D person usable for association.
 pub fn usable_joints(p: &Pose2D, cfg: &AssociationConfig) -> usize {
-    p.iter().flatten().filter(|k| k.confidence >= cfg.min_confidence && k.x_px.is_finite() && k.y_px.is_finite()).count()
+    p.iter()
+        .flatten()
+        .filter(|k| k.confidence >= cfg.min_confidence && k.x_px.is_finite() && k.y_px.is_finite())
+        .count()
 }
 
 /// The person's size in the image: the diagonal of its usable joints' bounding box, px (at least
@@ -181,7 +184,10 @@ pub fn median_point(joints: &Positions) -> Option<[f64; 3]> {
 /// Whether every joint lies within `extent_m` of the joints' median.
 pub fn body_sized(joints: &Positions, extent_m: f64) -> bool {
     let Some(m) = median_point(joints) else { return false };
-    joints.iter().flatten().all(|p| ((p[0] - m[0]).powi(2) + (p[1] - m[1]).powi(2) + (p[2] - m[2]).powi(2)).sqrt() <= extent_m)
+    joints
+        .iter()
+        .flatten()
+        .all(|p| ((p[0] - m[0]).powi(2) + (p[1] - m[1]).powi(2) + (p[2] - m[2]).powi(2)).sqrt() <= extent_m)
 }
 
 /// Most views of one person in a frame set.
@@ -218,7 +224,14 @@ mod tests {
     use nalgebra::Vector3;
 
     fn cam(name: &str, rodrigues: Vector3<f64>, t: Vector3<f64>) -> Camera {
-        Camera::new(name, (1280, 720), Intrinsics { fx: 900.0, fy: 900.0, cx: 640.0, cy: 360.0 }, Distortion::default(), rodrigues, t)
+        Camera::new(
+            name,
+            (1280, 720),
+            Intrinsics { fx: 900.0, fy: 900.0, cx: 640.0, cy: 360.0 },
+            Distortion::default(),
+            rodrigues,
+            t,
+        )
     }
 
     /// Two cameras 4 m from the origin, 90 degrees apart, both looking at it.

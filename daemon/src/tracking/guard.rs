@@ -26,7 +26,8 @@ pub fn distance_to_reach_m(cfg: &SafetyConfig, place: &Place) -> f64 {
             let steps = (RAY_RANGE_M / RAY_STEP_M) as usize;
             for i in 0..=steps {
                 let s = i as f64 * RAY_STEP_M;
-                let p = [origin_m[0] + s * direction[0], origin_m[1] + s * direction[1], origin_m[2] + s * direction[2]];
+                let p =
+                    [origin_m[0] + s * direction[0], origin_m[1] + s * direction[1], origin_m[2] + s * direction[2]];
                 best = best.min(reach.shape.distance(p).0);
             }
             best

@@ -51,6 +51,10 @@ pub struct TrackerConfig {
     pub jump_margin_m: f64,
     /// A group this close to a live track's median is that track's, m.
     pub same_person_m: f64,
+    /// After its update, a track whose pose reprojects worse than this (relative cost, as the
+    /// association's gate) onto most of the views it was given disagrees with them: a gross
+    /// association error.
+    pub max_fit: f64,
     /// The association's geometry.
     pub association: AssociationConfig,
 }
@@ -65,6 +69,7 @@ impl Default for TrackerConfig {
             max_speed_m_s: 4.0,
             jump_margin_m: 0.5,
             same_person_m: 0.5,
+            max_fit: 0.3,
             association: AssociationConfig::default(),
         }
     }
@@ -294,6 +299,7 @@ impl<S: PersonSlot> Tracker<S> {
         check("max_speed_m_s", cfg.max_speed_m_s, pos(cfg.max_speed_m_s), "> 0")?;
         check("birth_match_m", cfg.birth_match_m, pos(cfg.birth_match_m), "> 0")?;
         check("same_person_m", cfg.same_person_m, pos(cfg.same_person_m), "> 0")?;
+        check("max_fit", cfg.max_fit, pos(cfg.max_fit), "> 0")?;
         check("jump_margin_m", cfg.jump_margin_m, cfg.jump_margin_m >= 0.0, ">= 0")?;
         let a = &cfg.association;
         check("association.gate", a.gate, pos(a.gate), "> 0")?;
@@ -373,7 +379,10 @@ impl<S: PersonSlot> Tracker<S> {
         self.report.ambiguous_views = 0;
         for (c, cp) in frame[..cams].iter().enumerate() {
             for (d, fate) in self.fates[c].iter_mut().enumerate() {
-                let usable = cp.persons.get(d).is_some_and(|p| usable_joints(p, &self.cfg.association) >= self.cfg.association.min_joints);
+                let usable = cp
+                    .persons
+                    .get(d)
+                    .is_some_and(|p| usable_joints(p, &self.cfg.association) >= self.cfg.association.min_joints);
                 *fate = if usable { Fate::Free } else { Fate::Explained };
             }
             if cp.dropped > 0 {
@@ -399,7 +408,8 @@ impl<S: PersonSlot> Tracker<S> {
             }
             let dt = t.median.map(|(_, at)| now.saturating_sub(at) as f64 * 1e-9).unwrap_or(0.0);
             let shift = t.velocity_m_s.map(|v| v * dt);
-            self.predicted[k] = positions(&t.estimate).map(|p| p.map(|p| [p[0] + shift[0], p[1] + shift[1], p[2] + shift[2]]));
+            self.predicted[k] =
+                positions(&t.estimate).map(|p| p.map(|p| [p[0] + shift[0], p[1] + shift[1], p[2] + shift[2]]));
         }
     }
 
@@ -433,7 +443,8 @@ impl<S: PersonSlot> Tracker<S> {
             }
             // The second best alternative for this person (another track) and for this track
             // (another person), among those still open.
-            let other_track = (0..MAX_TRACKS).filter(|&u| u != t && !track_done[u]).map(|u| cost[u][d]).fold(f64::INFINITY, f64::min);
+            let other_track =
+                (0..MAX_TRACKS).filter(|&u| u != t && !track_done[u]).map(|u| cost[u][d]).fold(f64::INFINITY, f64::min);
             let other_person = (0..cp.persons.len())
                 .filter(|&e| e != d && self.fates[c][e] == Fate::Free)
                 .map(|e| cost[t][e])
@@ -470,7 +481,8 @@ impl<S: PersonSlot> Tracker<S> {
                             if self.fates[cb][db] != Fate::Free {
                                 continue;
                             }
-                            let Some(fit) = triangulate_pair(&self.rig.cameras[ca], pa, &self.rig.cameras[cb], pb, &a) else {
+                            let Some(fit) = triangulate_pair(&self.rig.cameras[ca], pa, &self.rig.cameras[cb], pb, &a)
+                            else {
                                 continue;
                             };
                             // Prefer pairs that agree on more joints, then more tightly.
@@ -637,19 +649,41 @@ impl<S: PersonSlot> Tracker<S> {
                 continue;
             }
             let Some(m) = median else { continue };
+            let jumped = t.median.is_some_and(|(prev, at)| {
+                let dt = now.saturating_sub(at) as f64 * 1e-9;
+                dist(&m, &prev) > self.cfg.max_speed_m_s * dt + self.cfg.jump_margin_m
+            });
+            // The filter refuses views far from the body (it holds the person where they were
+            // until its joints time out); views that all disagree with it are as gross an error.
+            let est = positions(&t.estimate);
+            let (mut given, mut misfit) = (0, 0);
+            for (c, cp) in frame[..cams].iter().enumerate() {
+                let Some(p) = t.views[c].and_then(|d| cp.persons.get(d as usize)) else { continue };
+                if let Some(x) = reprojection_cost(&self.rig.cameras[c], &est, p, &self.cfg.association) {
+                    given += 1;
+                    misfit += usize::from(x > self.cfg.max_fit);
+                }
+            }
+            if jumped || (given >= 2 && 2 * misfit > given) {
+                // Its identity cannot be trusted: end it; the person is born again from
+                // consistent views. Reported where its views put the person.
+                let mut views: heapless::Vec<(usize, &Pose2D), MAX_MEMBER_VIEWS> = heapless::Vec::new();
+                for (c, cp) in frame[..cams].iter().enumerate() {
+                    if let Some(p) = t.views[c].and_then(|d| cp.persons.get(d as usize)) {
+                        let _ = views.push((c, p));
+                    }
+                }
+                let place = median_point(&triangulate_views(&self.rig, &views, &self.cfg.association))
+                    .map(Place::Point)
+                    .unwrap_or(Place::Point(m));
+                t.live = false;
+                if self.report.doubts.push(Doubt { kind: DoubtKind::Jump { track_id: t.id }, place }).is_err() {
+                    self.report.doubts_overflowed = true;
+                }
+                continue;
+            }
             if let Some((prev, at)) = t.median {
                 let dt = now.saturating_sub(at) as f64 * 1e-9;
-                let moved = dist(&m, &prev);
-                if moved > self.cfg.max_speed_m_s * dt + self.cfg.jump_margin_m {
-                    // A gross association error: the views it was given are someone else's, or its
-                    // filter restarted elsewhere. Its identity cannot be trusted: end it; the person
-                    // is born again from consistent views.
-                    t.live = false;
-                    if self.report.doubts.push(Doubt { kind: DoubtKind::Jump { track_id: t.id }, place: Place::Point(m) }).is_err() {
-                        self.report.doubts_overflowed = true;
-                    }
-                    continue;
-                }
                 if dt > 1e-4 {
                     let v = [(m[0] - prev[0]) / dt, (m[1] - prev[1]) / dt, (m[2] - prev[2]) / dt];
                     t.velocity_m_s = std::array::from_fn(|k| 0.5 * t.velocity_m_s[k] + 0.5 * v[k]);
