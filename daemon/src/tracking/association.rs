@@ -267,7 +267,10 @@ mod tests {
     fn the_same_person_pairs_and_two_people_do_not() {
         let (ca, cb) = pair();
         let cfg = AssociationConfig::default();
-        let (p, q) = (body([0.0, 0.0]), body([1.0, 0.8]));
+        // Two cameras at one height check only how the image heights scale with depth: q must
+        // stand where the depths disagree (two people at similar depths in both views can pair:
+        // the two-view ghost that births over two frame sets and the tracks' gates guard against).
+        let (p, q) = (body([0.0, 0.0]), body([1.5, -2.5]));
         let fit = triangulate_pair(&ca, &seen(&ca, &p), &cb, &seen(&cb, &p), &cfg).expect("same person");
         assert_eq!(fit.agreeing, NUM_JOINTS);
         assert!(fit.reprojection_px < 1e-6);
