@@ -418,3 +418,65 @@ fn pose2sim_bystander_seen_by_one_camera_creates_no_track() {
     let d = run.distances_to_mm(&reference());
     assert!(d[0].1 < 60.0, "{d:?}");
 }
+
+fn hrc(args: &[&str]) -> serde_json::Value {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_hrc-guard")).args(args).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("one JSON document on stdout")
+}
+
+#[test]
+fn cli_hide_identities_reports_multi_person_figures() {
+    let rig = format!("panoptic:{DATA}/panoptic-band1/calibration_160906_band1_hd.json");
+    let gt = format!("panoptic:{DATA}/panoptic-band1/hdPose3d_stage1_coco19");
+    let j = hrc(&[
+        "eval",
+        "fusion",
+        "--rig",
+        &rig,
+        "--gt",
+        &gt,
+        "--cameras",
+        "00_03,00_06,00_12,00_23",
+        "--noise-px",
+        "3",
+        "--dropout",
+        "0.2",
+        "--seed",
+        "2",
+        "--hide-identities",
+        "--json",
+    ]);
+    let m = &j["multi_person"];
+    assert_eq!(m["identity_switches"], 0);
+    assert_eq!(m["missed_track_frames"], 3, "the three people are tracked from the second frame on");
+    assert_eq!(m["false_tracks"], 0);
+    let single = j["methods"]["particle_filter"]["mpjpe_mean_mm"].as_f64().unwrap();
+    assert!(m["mpjpe_mean_mm"].as_f64().unwrap() <= 1.2 * single, "{m}");
+    // Real mode: the raw Pose2Sim detections with the peer's reconstruction.
+    let rig = format!("pose2sim:{DATA}/pose2sim-demo/calibration/Calib_qualisys.toml");
+    let det = format!("openpose:{DATA}/pose2sim-demo/pose");
+    let trc = format!("trc:{DATA}/pose2sim-demo/pose-3d/S00_P00_T01_BalancingTrial_0-100.trc");
+    let j = hrc(&[
+        "eval",
+        "fusion",
+        "--rig",
+        &rig,
+        "--detections",
+        &det,
+        "--reference",
+        &trc,
+        "--hide-identities",
+        "--json",
+    ]);
+    let m = &j["multi_person"];
+    assert_eq!(m["participant_track_frames"], 99, "{m}");
+    assert!(m["participant_ref_distance_median_mm"].as_f64().unwrap() < 30.0, "{m}");
+    // A bad setting is an error naming it.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_hrc-guard"))
+        .args(["eval", "fusion", "--rig", &rig, "--detections", &det, "--hide-identities", "--max-people", "99"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("max_tracks"), "{}", String::from_utf8_lossy(&out.stderr));
+}
