@@ -33,7 +33,7 @@ fn rig() -> Rig {
             let d = f.cross(&r);
             let rot = Rotation3::from_matrix(&Matrix3::from_rows(&[r.transpose(), d.transpose(), f.transpose()]));
             Camera::new(
-                &format!("c{}", k + 1),
+                format!("c{}", k + 1),
                 (1280, 720),
                 Intrinsics { fx: 800.0, fy: 800.0, cx: 640.0, cy: 360.0 },
                 Distortion::default(),
@@ -479,4 +479,46 @@ fn cli_hide_identities_reports_multi_person_figures() {
         .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("max_tracks"), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// A per-person slot as the activity stage will use it: a window of the person's fused poses.
+#[derive(Default)]
+struct Window {
+    births: u32,
+    poses: usize,
+}
+
+impl hrc_guard::tracking::PersonSlot for Window {
+    fn on_birth(&mut self) {
+        self.births += 1;
+        self.poses = 0;
+    }
+    fn on_pose(&mut self, pose: &hrc_guard::skeleton::Pose3D) {
+        assert!(pose.joints.iter().any(Option::is_some));
+        self.poses += 1;
+    }
+}
+
+#[test]
+fn each_track_feeds_its_own_slot_one_pose_per_frame_set() {
+    let mut s = Scene::new();
+    let mut tr = Tracker::new(&s.rig, TrackerConfig::default(), FusionConfig::default(), Window::default).unwrap();
+    let people = [(body(-1.5, 0.0), ALL), (body(1.5, 0.5), ALL)];
+    for _ in 0..10 {
+        s.t_ns += FRAME_NS;
+        for f in &mut s.frame {
+            f.reset(s.t_ns);
+        }
+        for (p, cams) in &people {
+            for &c in *cams {
+                let d = s.sim.detect(&s.rig.cameras[c], p);
+                s.frame[c].push(d);
+            }
+        }
+        tr.update(&s.frame);
+    }
+    let slots: Vec<(u32, usize)> =
+        tr.tracks().iter().filter(|t| t.is_live()).map(|t| (t.slot().births, t.slot().poses)).collect();
+    // Born on the second frame set, then one pose per frame set each.
+    assert_eq!(slots, [(1, 9), (1, 9)]);
 }

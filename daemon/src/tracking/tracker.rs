@@ -390,8 +390,8 @@ impl<S: PersonSlot> Tracker<S> {
             }
         }
         self.predict(now);
-        for c in 0..cams {
-            self.match_camera(c, &frame[c]);
+        for (c, cp) in frame[..cams].iter().enumerate() {
+            self.match_camera(c, cp);
         }
         self.group_and_birth(frame, cams, now);
         self.report_unassociated(frame, cams);
@@ -501,11 +501,11 @@ impl<S: PersonSlot> Tracker<S> {
             self.fates[ca][da] = Fate::Grouped;
             self.fates[cb][db] = Fate::Grouped;
             // Other cameras: the free person the pair's skeleton reprojects onto best.
-            for c in 0..cams {
+            for (c, cp) in frame[..cams].iter().enumerate() {
                 if c == ca || c == cb {
                     continue;
                 }
-                let pick = frame[c]
+                let pick = cp
                     .persons
                     .iter()
                     .enumerate()
@@ -615,8 +615,8 @@ impl<S: PersonSlot> Tracker<S> {
     }
 
     fn report_unassociated(&mut self, frame: &[CameraPersons], cams: usize) {
-        for c in 0..cams {
-            for (d, p) in frame[c].persons.iter().enumerate() {
+        for (c, cp) in frame[..cams].iter().enumerate() {
+            for (d, p) in cp.persons.iter().enumerate() {
                 if self.fates[c][d] != Fate::Free {
                     continue;
                 }
