@@ -251,7 +251,25 @@ fn print_table(doc: &serde_json::Value) {
         }
     }
     if let Some(m) = doc.get("multi_person") {
-        println!("multi_person     {m}");
+        if m.get("identity_switches").is_some() {
+            println!(
+                "multi_person     MPJPE mean {} mm, {} identity switches, {} missed track-frames ({} after the first two frames), {} false tracks, {} us/frame set",
+                f(&m["mpjpe_mean_mm"]),
+                m["identity_switches"],
+                m["missed_track_frames"],
+                m["missed_track_frames_after_warm_up"],
+                m["false_tracks"],
+                f(&m["us_per_frame_set"])
+            );
+        } else {
+            println!(
+                "multi_person     {} tracks; participant track {} frames of {}, {} mm from the reference",
+                m["tracks_created"],
+                m["participant_track_frames"],
+                m["frames"],
+                f(&m["participant_ref_distance_median_mm"])
+            );
+        }
     }
     if let Some(r) = doc.get("reference") {
         println!("{:16} reprojection median {} px", "reference", f(&r["reproj_median_px"]));
