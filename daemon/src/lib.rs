@@ -6,6 +6,8 @@ pub mod cli;
 pub mod eval;
 pub mod fusion;
 pub mod io;
+pub mod overlay;
+pub mod pose2d;
 pub mod report;
 pub mod rng;
 pub mod safety;

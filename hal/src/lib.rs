@@ -4,3 +4,5 @@
 
 pub mod clock;
 pub mod frame;
+pub mod image_folder;
+pub mod video;

@@ -1,7 +1,10 @@
 //! `hrc-guard demo`: the main job on the bundled real 4-camera recording (the Pose2Sim demo's
-//! balancing trial): its OpenPose detections are fused into 3D by the particle filter (and the two
-//! baselines), compared with Pose2Sim's own reconstruction, summarised on stdout and drawn in an
-//! HTML report. It grows with each stage that lands (2D pose from the videos, activity, safety).
+//! balancing trial): BlazePose finds the participant's 2D joints in each camera's video (one thread
+//! per camera), the particle filter (and the two baselines) fuses them into 3D, the result is
+//! compared with Pose2Sim's own reconstruction, replayed through the safety engine, summarised on
+//! stdout and drawn in an HTML report with each camera's frame (PNG, skeleton drawn) and a top-down
+//! view. `--detections` fuses the bundled OpenPose detections instead (the figures of the fusion
+//! issue). Activity joins when its issue lands.
 
 use std::path::PathBuf;
 
@@ -10,6 +13,10 @@ use calibration::RigSource;
 use clap::Args;
 
 use crate::eval::{mean, median, real};
+use crate::pose2d::frame_check::check_frame_size;
+use crate::pose2d::videos::{CameraRun, run_videos};
+use crate::pose2d::{Mode, Pose2dConfig};
+use crate::skeleton::EMPTY_POSE2D;
 use crate::fusion::FusionConfig;
 use crate::io::{openpose, trc};
 use crate::report;
@@ -23,7 +30,8 @@ pub const BUNDLED_SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data
 /// Options of `demo`.
 #[derive(Debug, Args)]
 pub struct DemoArgs {
-    /// The recording: a folder with calibration/Calib_qualisys.toml, pose-associated/ and pose-3d/*.trc.
+    /// The recording: a folder with calibration/Calib_qualisys.toml, videos/camNN.mp4, pose-associated/
+    /// and pose-3d/*.trc.
     #[arg(long, default_value = BUNDLED_DATA)]
     pub data: PathBuf,
     /// Where to write the report (report.html).
@@ -35,18 +43,78 @@ pub struct DemoArgs {
     /// Frame rate of the recording, Hz.
     #[arg(long, default_value_t = 60.0)]
     pub fps: f64,
+    /// Fuse the bundled OpenPose detections (pose-associated/) instead of running BlazePose on the videos.
+    #[arg(long)]
+    pub detections: bool,
+    /// Config file whose [pose2d] table says where ONNX Runtime and the models are (default: the
+    /// provisioning cache, or $HRC_GUARD_ONNXRUNTIME / $HRC_GUARD_MODELS_DIR).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Use only the first N frames of each video.
+    #[arg(long)]
+    pub max_frames: Option<u64>,
     /// Print the summary as one JSON document.
     #[arg(long)]
     pub json: bool,
+}
+
+/// Where the demo's 2D poses came from, for the summary.
+struct TwoD {
+    source: String,
+    runs: Vec<CameraRun>,
+}
+
+/// The recording from BlazePose on each rig camera's video (videos/<camera>.mp4).
+fn recording_from_videos(a: &DemoArgs, rig: &calibration::Rig) -> Result<(real::Recording, TwoD)> {
+    let dir = a.data.join("videos");
+    let mut cameras = Vec::new();
+    for cam in &rig.cameras {
+        let path = dir.join(format!("{}.mp4", cam.name));
+        if !path.is_file() {
+            anyhow::bail!(
+                "{}: no video for camera {} (the demo runs BlazePose on videos/<camera>.mp4; --detections uses the bundled OpenPose detections instead)",
+                path.display(),
+                cam.name
+            );
+        }
+        let info = hal::video::probe(&path)?;
+        if let Some(note) = check_frame_size(&cam.name, (info.width, info.height), (cam.width_px, cam.height_px))? {
+            tracing::warn!("{note}");
+        }
+        cameras.push((cam.name.clone(), path));
+    }
+    let cfg = match &a.config {
+        Some(p) => Pose2dConfig::from_file(p)?,
+        None => Pose2dConfig::default(),
+    };
+    let total: u64 = cameras.iter().map(|(_, p)| hal::video::probe(p).ok().and_then(|i| i.frames).unwrap_or(0)).sum();
+    let bar = crate::eval::progress(a.max_frames.map(|m| m * cameras.len() as u64).unwrap_or(total), "2D pose (BlazePose, 4 cameras)");
+    let runs = run_videos(&cameras, &cfg, Mode::Tracking, 50, a.max_frames, &|| bar.inc(1))
+        .context("2D pose on the demo videos (scripts/provision-models installs the models; --detections skips this stage)")?;
+    bar.finish_and_clear();
+    let n = runs.iter().map(|r| r.people.len()).max().unwrap_or(0);
+    let rec = real::Recording {
+        cameras: runs.iter().map(|r| (rig.index_of(&r.name).expect("named from the rig"), r.name.clone())).collect(),
+        frame_numbers: (0..n as u64).collect(),
+        poses: (0..n)
+            .map(|f| runs.iter().map(|r| r.people.get(f).copied().flatten().map(|p| p.pose2d()).unwrap_or(EMPTY_POSE2D)).collect())
+            .collect(),
+        crowded_frames: 0,
+    };
+    Ok((rec, TwoD { source: format!("BlazePose on {}", dir.display()), runs }))
 }
 
 /// Runs the demo.
 pub fn run(a: DemoArgs) -> Result<()> {
     let rig =
         RigSource::Pose2Sim(a.data.join("calibration/Calib_qualisys.toml")).load().context("the demo's calibration")?;
-    let det_dir = a.data.join("pose-associated");
-    let cams = openpose::read_cameras(&det_dir, None).context("the demo's detections")?;
-    let rec = real::Recording::align(&rig, &cams, &det_dir)?;
+    let (rec, two_d) = if a.detections {
+        let det_dir = a.data.join("pose-associated");
+        let cams = openpose::read_cameras(&det_dir, None).context("the demo's detections")?;
+        (real::Recording::align(&rig, &cams, &det_dir)?, TwoD { source: format!("OpenPose detections in {}", det_dir.display()), runs: Vec::new() })
+    } else {
+        recording_from_videos(&a, &rig)?
+    };
     let trc_path = std::fs::read_dir(a.data.join("pose-3d"))
         .with_context(|| format!("{}: the demo's reference folder", a.data.join("pose-3d").display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -105,6 +173,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
                 rec.cameras.len()
             ),
         ),
+        ("2D pose".into(), pose2d_summary(&two_d)),
         ("fusion".into(), format!("particle filter, {} particles per joint x 15 joints", cfg.particles_per_joint)),
         ("joints fused".into(), format!("{} of {}", m["joints_estimated"], rec.frame_numbers.len() * 15)),
         (
@@ -126,9 +195,21 @@ pub fn run(a: DemoArgs) -> Result<()> {
         ),
     ];
     std::fs::create_dir_all(&a.out).with_context(|| format!("{}: cannot create the report folder", a.out.display()))?;
-    let mid = rec.frame_numbers.len() / 2;
-    let cam_svgs: Vec<String> =
+    let mid = if two_d.runs.is_empty() { rec.frame_numbers.len() / 2 } else { 50.min(rec.frame_numbers.len().saturating_sub(1)) };
+    let mut cam_svgs: Vec<String> =
         (0..rec.cameras.len()).map(|k| report::camera_svg(&rig, &rec, k, mid, &track)).collect();
+    for (k, r) in two_d.runs.iter().enumerate() {
+        let Some(frame) = &r.snapshot else { continue };
+        let idx = frame.sequence as usize;
+        let png = a.out.join(format!("{}.png", r.name));
+        let detected = rec.poses.get(idx).map(|p| p[k]).unwrap_or(EMPTY_POSE2D);
+        crate::overlay::write_png(frame, &detected, track.get(idx), &rig.cameras[rec.cameras[k].0], 4, &png)
+            .with_context(|| format!("{}: cannot write the camera picture", png.display()))?;
+        cam_svgs.push(format!(
+            "<figure style=\"display:inline-block;margin:4px\"><img src=\"{n}.png\" alt=\"{n} frame {idx}\" width=\"270\"><figcaption>{n} frame {idx}: BlazePose (amber), fused 3D reprojected (blue)</figcaption></figure>",
+            n = r.name
+        ));
+    }
     let page = report::html(
         "hrc-guard demo: Pose2Sim balancing trial",
         &figures,
@@ -144,9 +225,10 @@ pub fn run(a: DemoArgs) -> Result<()> {
         doc["particle_filter_std_max_median_mm"] = crate::eval::num(median(&stds));
         doc["safety_transitions"] = serde_json::json!(safety_lines);
         doc["safety_as_expected"] = serde_json::Value::Bool(!expected.starts_with("NOT"));
+        doc["pose2d"] = pose2d_json(&two_d);
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
-        println!("hrc-guard demo: real 4-camera recording fused into 3D");
+        println!("hrc-guard demo: real 4-camera recording, 2D pose per camera, fused into 3D, safety replayed");
         for (k, v) in &figures {
             println!("  {k:48} {v}");
         }
@@ -161,4 +243,34 @@ pub fn run(a: DemoArgs) -> Result<()> {
         println!("  report: {}", out_file.display());
     }
     Ok(())
+}
+
+fn pose2d_summary(t: &TwoD) -> String {
+    if t.runs.is_empty() {
+        return t.source.clone();
+    }
+    let ms: Vec<f64> = t.runs.iter().flat_map(|r| r.pose_ms.iter().copied()).collect();
+    let frames: u64 = t.runs.iter().map(|r| r.counters.frames).sum();
+    let found: usize = t.runs.iter().map(|r| r.people.iter().filter(|p| p.is_some()).count()).sum();
+    let det: u64 = t.runs.iter().map(|r| r.counters.detector_runs).sum();
+    format!(
+        "{}: person in {found} of {frames} camera-frames, detector run {det} times (tracking), {:.1} ms per camera-frame (median, 4 cameras in parallel on this machine)",
+        t.source,
+        median(&ms)
+    )
+}
+
+fn pose2d_json(t: &TwoD) -> serde_json::Value {
+    serde_json::json!({
+        "source": t.source,
+        "cameras": t.runs.iter().map(|r| serde_json::json!({
+            "camera": r.name,
+            "size_px": [r.size_px.0, r.size_px.1],
+            "frames": r.counters.frames,
+            "with_person": r.people.iter().filter(|p| p.is_some()).count(),
+            "detector_runs": r.counters.detector_runs,
+            "pose_ms_median": crate::eval::num(median(&r.pose_ms)),
+            "decode_ms_median": crate::eval::num(median(&r.decode_ms)),
+        })).collect::<Vec<_>>(),
+    })
 }

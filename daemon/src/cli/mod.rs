@@ -5,6 +5,7 @@
 pub mod calibrate;
 mod config_cmd;
 mod demo;
+pub mod detect;
 mod eval;
 
 use clap::{Parser, Subcommand};
@@ -32,6 +33,8 @@ pub enum Command {
     Config(config_cmd::ConfigCommand),
     /// The main job on the bundled real 4-camera recording: fusion into 3D, a summary and an HTML report.
     Demo(demo::DemoArgs),
+    /// 2D pose (BlazePose) on a video or an image folder, per frame.
+    Detect(detect::DetectArgs),
     /// Measure the fusion methods (simulated on ground truth, or on a real recording).
     #[command(subcommand)]
     Eval(eval::EvalCommand),
@@ -40,7 +43,11 @@ pub enum Command {
 /// Runs the binary; the exit code is 0 on success, 1 on an error, 2 on a usage error.
 pub fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
-    let filter = std::env::var("HRC_GUARD_LOG").unwrap_or_else(|_| cli.log.clone());
+    let mut filter = std::env::var("HRC_GUARD_LOG").unwrap_or_else(|_| cli.log.clone());
+    if !filter.contains("ort") {
+        // ONNX Runtime logs every session's set-up at info; its warnings are what matters.
+        filter.push_str(",ort=warn");
+    }
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_new(&filter)
@@ -52,6 +59,7 @@ pub fn main() -> std::process::ExitCode {
         Command::Calibrate(a) => calibrate::run(a),
         Command::Config(c) => config_cmd::run(c),
         Command::Demo(a) => demo::run(a),
+        Command::Detect(a) => detect::run(a),
         Command::Eval(c) => eval::run(c),
     };
     match result {

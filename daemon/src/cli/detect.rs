@@ -1,0 +1,158 @@
+//! `hrc-guard detect`: 2D pose on a video file or an image folder, printed per frame (15 joints in
+//! DESIGN.md order as [x_px, y_px, confidence], or null for no person), for comparison with other
+//! tools. `--static` runs the detector on every frame (MediaPipe's static_image_mode).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use hal::frame::Frame;
+
+use crate::pose2d::{Mode, Person, Pose2dConfig, PoseEstimator};
+
+/// Options of `detect`.
+#[derive(Debug, Args)]
+pub struct DetectArgs {
+    /// A video file (decoded by the system ffmpeg).
+    #[arg(long, conflicts_with = "images", required_unless_present = "images")]
+    pub video: Option<PathBuf>,
+    /// A folder of PNG/JPEG images, in name order.
+    #[arg(long)]
+    pub images: Option<PathBuf>,
+    /// The detector on every frame, no tracking.
+    #[arg(long = "static")]
+    pub static_mode: bool,
+    /// Config file whose [pose2d] table says where ONNX Runtime and the models are.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Stop after this many frames.
+    #[arg(long)]
+    pub max_frames: Option<u64>,
+    /// Print one JSON document (otherwise a one-line summary per frame).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// A frame source of either kind.
+pub enum Source {
+    /// A video file.
+    Video(hal::video::VideoSource),
+    /// An image folder.
+    Images(hal::image_folder::ImageFolder),
+}
+
+impl Source {
+    /// Opens the video or the folder.
+    pub fn open(video: Option<&PathBuf>, images: Option<&PathBuf>) -> Result<Source> {
+        match (video, images) {
+            (Some(v), _) => Ok(Source::Video(hal::video::VideoSource::open(v)?)),
+            (None, Some(d)) => Ok(Source::Images(hal::image_folder::ImageFolder::open(d, 1.0)?)),
+            (None, None) => anyhow::bail!("give --video or --images"),
+        }
+    }
+
+    /// A buffer of the source's frame size.
+    pub fn new_frame(&self) -> Frame {
+        match self {
+            Source::Video(v) => v.new_frame(),
+            Source::Images(i) => i.new_frame(),
+        }
+    }
+
+    /// The next frame; `false` at the end.
+    pub fn read_into(&mut self, f: &mut Frame) -> Result<bool> {
+        Ok(match self {
+            Source::Video(v) => v.read_into(f)?,
+            Source::Images(i) => i.read_into(f)?,
+        })
+    }
+
+    /// Frames the source says it has, if known.
+    pub fn len_hint(&self) -> Option<u64> {
+        match self {
+            Source::Video(v) => v.info().frames,
+            Source::Images(i) => Some(i.len() as u64),
+        }
+    }
+}
+
+/// The pose2d config: from `--config`'s [pose2d] table, or the defaults (the provisioning cache).
+pub fn load_config(path: Option<&PathBuf>) -> Result<Pose2dConfig> {
+    Ok(match path {
+        Some(p) => Pose2dConfig::from_file(p)?,
+        None => Pose2dConfig::default(),
+    })
+}
+
+/// One frame's joints as JSON: 15 [x, y, confidence] or null.
+pub fn joints_json(p: Option<&Person>) -> serde_json::Value {
+    match p {
+        None => serde_json::Value::Null,
+        Some(p) => serde_json::Value::Array(
+            p.joints
+                .iter()
+                .map(|k| {
+                    let r = |v: f64, s: f64| serde_json::json!((v * s).round() / s);
+                    serde_json::Value::Array(vec![r(k.x_px, 1000.0), r(k.y_px, 1000.0), r(k.confidence, 10000.0)])
+                })
+                .collect(),
+        ),
+    }
+}
+
+/// Runs `detect`.
+pub fn run(a: DetectArgs) -> Result<()> {
+    let cfg = load_config(a.config.as_ref())?;
+    let mut source = Source::open(a.video.as_ref(), a.images.as_ref())?;
+    let mut est = PoseEstimator::new(&cfg).context("starting the 2D pose stage")?;
+    let mode = if a.static_mode { Mode::Static } else { Mode::Tracking };
+    let mut frame = source.new_frame();
+    let bar = crate::eval::progress(source.len_hint().unwrap_or(0), "2D pose");
+    let mut frames = Vec::new();
+    let mut ms = Vec::new();
+    while a.max_frames.is_none_or(|m| (frames.len() as u64) < m) && source.read_into(&mut frame)? {
+        let t = Instant::now();
+        let person = est.estimate(&frame, mode).with_context(|| format!("frame {}", frame.sequence))?;
+        ms.push(t.elapsed().as_secs_f64() * 1000.0);
+        bar.inc(1);
+        if !a.json {
+            match &person {
+                Some(p) => println!(
+                    "frame {:4}: person, presence {:.2}, nose ({:.1}, {:.1}) px{}",
+                    frame.sequence,
+                    p.presence,
+                    p.joints[0].x_px,
+                    p.joints[0].y_px,
+                    if p.detection_score.is_some() { ", detector" } else { "" }
+                ),
+                None => println!("frame {:4}: no person", frame.sequence),
+            }
+        }
+        frames.push(serde_json::json!({"index": frame.sequence, "joints": joints_json(person.as_ref())}));
+    }
+    bar.finish_and_clear();
+    let c = est.counters();
+    tracing::info!(
+        "{} frames, {} detector runs, {} landmark runs, {} without a person; pose2d {:.1} ms per frame (mean, decode excluded)",
+        c.frames,
+        c.detector_runs,
+        c.landmark_runs,
+        c.no_person,
+        crate::eval::mean(&ms)
+    );
+    if a.json {
+        let doc = serde_json::json!({
+            "source": a.video.as_ref().or(a.images.as_ref()).map(|p| p.display().to_string()),
+            "mode": if a.static_mode { "static" } else { "tracking" },
+            "width": frame.width,
+            "height": frame.height,
+            "joint_names": crate::skeleton::Joint::ALL.iter().map(|j| j.name()).collect::<Vec<_>>(),
+            "detector_runs": c.detector_runs,
+            "pose2d_ms_mean": crate::eval::num(crate::eval::mean(&ms)),
+            "frames": frames,
+        });
+        println!("{}", serde_json::to_string(&doc)?);
+    }
+    Ok(())
+}

@@ -1,0 +1,270 @@
+//! Where ONNX Runtime and the BlazePose models come from, and loading them. The `ort` crate is
+//! built with `load-dynamic`: `libonnxruntime.so` is opened at run time from a path given by, in
+//! order, the environment (`HRC_GUARD_ONNXRUNTIME`, `HRC_GUARD_MODELS_DIR`), the config file's
+//! `[pose2d]` table, or the cache `scripts/provision-models` fills
+//! (`$HRC_GUARD_CACHE_DIR`, else `$XDG_CACHE_HOME/hrc-guard`, else `~/.cache/hrc-guard`).
+//! Every miss names the path, where it came from and what to run.
+
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+use ort::environment::Environment;
+use ort::session::Session;
+use ort::session::builder::GraphOptimizationLevel;
+use serde::Deserialize;
+
+/// Environment variable naming libonnxruntime.so.
+pub const ENV_ONNXRUNTIME: &str = "HRC_GUARD_ONNXRUNTIME";
+/// Environment variable naming the folder with the two .onnx models.
+pub const ENV_MODELS_DIR: &str = "HRC_GUARD_MODELS_DIR";
+/// Environment variable naming the provisioning cache.
+pub const ENV_CACHE_DIR: &str = "HRC_GUARD_CACHE_DIR";
+/// The detector's file name in the models folder.
+pub const DETECTOR_FILE: &str = "pose_detection.onnx";
+/// The landmark model's file name in the models folder.
+pub const LANDMARK_FILE: &str = "pose_landmark_full.onnx";
+
+const HOW_TO_PROVISION: &str = "run scripts/provision-models (see the README's pose2d section)";
+
+/// Why the 2D pose stage cannot start or run.
+#[derive(Debug, thiserror::Error)]
+pub enum Pose2dError {
+    /// libonnxruntime.so is not where it was looked for.
+    #[error("libonnxruntime not found at {path} (from {origin}); {HOW_TO_PROVISION}, or point {ENV_ONNXRUNTIME} or the config's [pose2d] onnxruntime at it")]
+    OnnxRuntimeMissing {
+        /// The path tried.
+        path: PathBuf,
+        /// Which setting gave it.
+        origin: String,
+    },
+    /// The library exists but does not load (wrong architecture, too old, not ONNX Runtime).
+    #[error("{path}: cannot load ONNX Runtime: {detail}")]
+    OnnxRuntimeLoad {
+        /// The library.
+        path: PathBuf,
+        /// The loader's message.
+        detail: String,
+    },
+    /// A model file is missing.
+    #[error("model file {path} not found (from {origin}); {HOW_TO_PROVISION}, or point {ENV_MODELS_DIR} or the config's [pose2d] models_dir at the folder with {DETECTOR_FILE} and {LANDMARK_FILE}")]
+    ModelMissing {
+        /// The file.
+        path: PathBuf,
+        /// Which setting gave the folder.
+        origin: String,
+    },
+    /// A model does not load or is not the expected model.
+    #[error("{path}: not a usable BlazePose model: {detail}")]
+    ModelLoad {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong.
+        detail: String,
+    },
+    /// Inference failed on a frame.
+    #[error("{model}: inference failed: {detail}")]
+    Inference {
+        /// Which model.
+        model: &'static str,
+        /// ONNX Runtime's message.
+        detail: String,
+    },
+    /// The config file's [pose2d] table is unreadable.
+    #[error("{path}: [pose2d]: {detail}")]
+    Config {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        detail: String,
+    },
+}
+
+/// The `[pose2d]` table of the config file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Pose2dConfig {
+    /// Path of libonnxruntime.so; `None`: the provisioning cache.
+    pub onnxruntime: Option<PathBuf>,
+    /// Folder with pose_detection.onnx and pose_landmark_full.onnx; `None`: the provisioning cache.
+    pub models_dir: Option<PathBuf>,
+    /// ONNX Runtime intra-op threads per session (each camera has its own sessions).
+    pub intra_threads: usize,
+    /// Minimum detector score.
+    pub min_detection_score: f32,
+    /// Minimum landmark presence to keep tracking (below it the detector runs again).
+    pub min_tracking_score: f32,
+    /// Heatmap refinement window, cells (odd).
+    pub refine_kernel: usize,
+}
+
+impl Default for Pose2dConfig {
+    fn default() -> Self {
+        Pose2dConfig {
+            onnxruntime: None,
+            models_dir: None,
+            intra_threads: 1,
+            min_detection_score: 0.5,
+            min_tracking_score: 0.5,
+            refine_kernel: 9,
+        }
+    }
+}
+
+#[derive(Deserialize)]
+struct ConfigFile {
+    #[serde(default)]
+    pose2d: Option<toml::Value>,
+}
+
+impl Pose2dConfig {
+    /// The `[pose2d]` table of a config file (other tables are other stages' business); the
+    /// defaults where the table or a field is absent.
+    pub fn from_file(path: &Path) -> Result<Pose2dConfig, Pose2dError> {
+        let err = |detail: String| Pose2dError::Config { path: path.to_owned(), detail };
+        let text = std::fs::read_to_string(path).map_err(|e| err(format!("cannot read the file: {e}")))?;
+        let file: ConfigFile = toml::from_str(&text).map_err(|e| err(e.to_string()))?;
+        let cfg: Pose2dConfig = match file.pose2d {
+            Some(v) => v.try_into().map_err(|e: toml::de::Error| err(e.to_string()))?,
+            None => Pose2dConfig::default(),
+        };
+        cfg.validate().map_err(err)?;
+        Ok(cfg)
+    }
+
+    /// Checks the numeric fields.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.intra_threads == 0 || self.intra_threads > 64 {
+            return Err(format!("intra_threads = {} (1..=64)", self.intra_threads));
+        }
+        for (name, v) in [("min_detection_score", self.min_detection_score), ("min_tracking_score", self.min_tracking_score)] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(format!("{name} = {v} (0..=1)"));
+            }
+        }
+        if self.refine_kernel % 2 == 0 || self.refine_kernel > 63 {
+            return Err(format!("refine_kernel = {} (odd, at most 63)", self.refine_kernel));
+        }
+        Ok(())
+    }
+
+    /// libonnxruntime.so's path and where it came from.
+    pub fn onnxruntime_path(&self) -> (PathBuf, String) {
+        if let Some(p) = std::env::var_os(ENV_ONNXRUNTIME).filter(|p| !p.is_empty()) {
+            return (PathBuf::from(p), format!("${ENV_ONNXRUNTIME}"));
+        }
+        if let Some(p) = &self.onnxruntime {
+            return (p.clone(), "the config's [pose2d] onnxruntime".into());
+        }
+        let (cache, origin) = cache_dir();
+        (cache.join("onnxruntime").join(std::env::consts::ARCH).join("libonnxruntime.so"), origin)
+    }
+
+    /// The models folder and where it came from.
+    pub fn models_dir(&self) -> (PathBuf, String) {
+        if let Some(p) = std::env::var_os(ENV_MODELS_DIR).filter(|p| !p.is_empty()) {
+            return (PathBuf::from(p), format!("${ENV_MODELS_DIR}"));
+        }
+        if let Some(p) = &self.models_dir {
+            return (p.clone(), "the config's [pose2d] models_dir".into());
+        }
+        let (cache, origin) = cache_dir();
+        (cache.join("models"), origin)
+    }
+}
+
+/// The provisioning cache and how it was chosen.
+pub fn cache_dir() -> (PathBuf, String) {
+    if let Some(p) = std::env::var_os(ENV_CACHE_DIR).filter(|p| !p.is_empty()) {
+        return (PathBuf::from(p), format!("the provisioning cache ${ENV_CACHE_DIR}"));
+    }
+    if let Some(p) = std::env::var_os("XDG_CACHE_HOME").filter(|p| !p.is_empty()) {
+        return (PathBuf::from(p).join("hrc-guard"), "the provisioning cache $XDG_CACHE_HOME/hrc-guard".into());
+    }
+    let home = std::env::var_os("HOME").map(PathBuf::from).unwrap_or_else(|| PathBuf::from("/"));
+    (home.join(".cache/hrc-guard"), "the provisioning cache ~/.cache/hrc-guard".into())
+}
+
+/// The one ONNX Runtime environment of the process (ONNX Runtime allows one), with the library it
+/// was loaded from.
+static ENVIRONMENT: Mutex<Option<(PathBuf, Environment)>> = Mutex::new(None);
+
+/// Loads libonnxruntime (once per process) and returns the environment sessions are built in.
+pub fn environment(cfg: &Pose2dConfig) -> Result<Environment, Pose2dError> {
+    let (path, origin) = cfg.onnxruntime_path();
+    let mut guard = ENVIRONMENT.lock().unwrap_or_else(|p| p.into_inner());
+    if let Some((loaded, env)) = guard.as_ref() {
+        if loaded != &path {
+            tracing::warn!(
+                "ONNX Runtime is already loaded from {}; {} is ignored (one library per process)",
+                loaded.display(),
+                path.display()
+            );
+        }
+        return Ok(env.clone());
+    }
+    if !path.is_file() {
+        return Err(Pose2dError::OnnxRuntimeMissing { path, origin });
+    }
+    let load_err = |detail: String| Pose2dError::OnnxRuntimeLoad { path: path.clone(), detail };
+    let builder = ort::init_from(&path).map_err(|e| load_err(e.to_string()))?;
+    let env = builder.with_name("hrc-guard").build().map_err(|e| load_err(e.to_string()))?;
+    tracing::debug!("ONNX Runtime loaded from {} ({origin})", path.display());
+    *guard = Some((path, env.clone()));
+    Ok(env)
+}
+
+/// Opens one model as a session with `intra_threads` threads; `file` inside the configured folder.
+pub fn open_session(env: &Environment, cfg: &Pose2dConfig, file: &str) -> Result<(Session, PathBuf), Pose2dError> {
+    let (dir, origin) = cfg.models_dir();
+    let path = dir.join(file);
+    if !path.is_file() {
+        return Err(Pose2dError::ModelMissing { path, origin });
+    }
+    let fail = |e: ort::Error| Pose2dError::ModelLoad { path: path.clone(), detail: e.to_string() };
+    let session = Session::builder(env)
+        .map_err(fail)?
+        .with_optimization_level(GraphOptimizationLevel::Level3)
+        .map_err(|e| fail(e.into()))?
+        .with_intra_threads(cfg.intra_threads)
+        .map_err(|e| fail(e.into()))?
+        .with_inter_threads(1)
+        .map_err(|e| fail(e.into()))?
+        .commit_from_file(&path)
+        .map_err(fail)?;
+    Ok((session, path))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn config_table_is_read_checked_and_defaults_elsewhere() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("c.toml");
+        std::fs::write(&f, "[safety]\nx = 1\n[pose2d]\nmodels_dir = \"/m\"\nintra_threads = 2\n").unwrap();
+        let c = Pose2dConfig::from_file(&f).unwrap();
+        assert_eq!((c.models_dir.as_deref(), c.intra_threads), (Some(Path::new("/m")), 2));
+        assert_eq!(c.refine_kernel, 9);
+        std::fs::write(&f, "[pose2d]\nrefine_kernel = 8\n").unwrap();
+        let e = Pose2dConfig::from_file(&f).unwrap_err().to_string();
+        assert!(e.contains("refine_kernel = 8") && e.contains("c.toml"), "{e}");
+        std::fs::write(&f, "[pose2d]\nmodel_dir = \"/typo\"\n").unwrap();
+        let e = Pose2dConfig::from_file(&f).unwrap_err().to_string();
+        assert!(e.contains("model_dir"), "{e}");
+        std::fs::write(&f, "[other]\n").unwrap();
+        assert_eq!(Pose2dConfig::from_file(&f).unwrap(), Pose2dConfig::default());
+    }
+
+    #[test]
+    fn a_missing_model_names_the_file_and_the_setting() {
+        // The model check comes before any use of ONNX Runtime, so it needs no library.
+        let cfg = Pose2dConfig { models_dir: Some("/nonexistent/models".into()), ..Pose2dConfig::default() };
+        if std::env::var_os(ENV_MODELS_DIR).is_some() {
+            return; // the environment overrides the config; the CLI tests cover that path
+        }
+        let (dir, origin) = cfg.models_dir();
+        assert_eq!(dir, Path::new("/nonexistent/models"));
+        assert!(origin.contains("[pose2d] models_dir"));
+    }
+}

@@ -1,0 +1,300 @@
+//! Video files as a frame source, decoded by the system `ffmpeg` (H.264, VP9 and whatever else the
+//! installed build reads): `ffprobe` reads the stream's size and rate, then one `ffmpeg` child writes
+//! raw RGB24 frames on a pipe, read straight into the caller's [`Frame`] buffer (no allocation per
+//! frame). A corrupt or truncated file ends in an error that names the file and quotes ffmpeg, never
+//! in a silently short recording.
+//!
+//! Used by pose2d (`detect --video`, `demo`) and reusable for calibration from a video
+//! ([`VideoOptions::sample_every_s`] keeps one frame every N seconds).
+
+use std::io::{ErrorKind, Read};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStderr, ChildStdout, Command, Stdio};
+use std::thread::JoinHandle;
+
+use crate::frame::Frame;
+
+/// Why a video could not be opened or read.
+#[derive(Debug, thiserror::Error)]
+pub enum VideoError {
+    /// The file does not exist.
+    #[error("{path}: video file not found")]
+    NotFound {
+        /// The file.
+        path: PathBuf,
+    },
+    /// `ffmpeg` or `ffprobe` is not installed.
+    #[error("`{tool}` not found: video input needs the system ffmpeg (Debian: apt-get install ffmpeg)")]
+    ToolMissing {
+        /// The program.
+        tool: &'static str,
+    },
+    /// ffprobe found no readable video stream.
+    #[error("{path}: not a readable video ({detail})")]
+    Unreadable {
+        /// The file.
+        path: PathBuf,
+        /// What ffprobe said.
+        detail: String,
+    },
+    /// Decoding stopped in the middle of a frame or ffmpeg reported an error.
+    #[error("{path}: the video is corrupt or truncated after {frames_read} frames ({detail})")]
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// Complete frames read before the fault.
+        frames_read: u64,
+        /// What ffmpeg said.
+        detail: String,
+    },
+    /// The caller's frame buffer has another size than the video.
+    #[error("{path}: frame buffer is {got_w}x{got_h} but the video is {want_w}x{want_h}")]
+    BufferSize {
+        /// The file.
+        path: PathBuf,
+        /// Buffer width.
+        got_w: u32,
+        /// Buffer height.
+        got_h: u32,
+        /// Video width.
+        want_w: u32,
+        /// Video height.
+        want_h: u32,
+    },
+    /// Starting or talking to the child process failed.
+    #[error("{path}: {what}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What we were doing.
+        what: &'static str,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// What ffprobe says about a video's first stream.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VideoInfo {
+    /// Width of the decoded frames, px (after ffmpeg applies any rotation metadata).
+    pub width: u32,
+    /// Height, px.
+    pub height: u32,
+    /// Frame rate, Hz.
+    pub fps: f64,
+    /// Codec name (`h264`, `vp9`, ...).
+    pub codec: String,
+    /// Frame count, when the container states it.
+    pub frames: Option<u64>,
+}
+
+/// Options of [`VideoSource::open_with`].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct VideoOptions {
+    /// Keep one frame every this many seconds (ffmpeg's `fps` filter); `None`: every frame.
+    pub sample_every_s: Option<f64>,
+}
+
+/// A video file being decoded, frame by frame.
+pub struct VideoSource {
+    path: PathBuf,
+    info: VideoInfo,
+    child: Child,
+    stdout: ChildStdout,
+    stderr: Option<JoinHandle<String>>,
+    frames_read: u64,
+    frame_period_ns: u64,
+    done: bool,
+}
+
+impl std::fmt::Debug for VideoSource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("VideoSource").field("path", &self.path).field("info", &self.info).finish_non_exhaustive()
+    }
+}
+
+/// Reads a video's size, rate and codec with `ffprobe`.
+pub fn probe(path: &Path) -> Result<VideoInfo, VideoError> {
+    if !path.is_file() {
+        return Err(VideoError::NotFound { path: path.to_owned() });
+    }
+    let out = Command::new("ffprobe")
+        .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
+        .arg("stream=width,height,r_frame_rate,codec_name,nb_frames:stream_side_data=rotation")
+        .args(["-of", "default=noprint_wrappers=1"])
+        .arg(path)
+        .stdin(Stdio::null())
+        .output()
+        .map_err(|e| spawn_error(path, "ffprobe", e))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let field = |k: &str| text.lines().find_map(|l| l.strip_prefix(k).and_then(|v| v.strip_prefix('='))).map(str::trim);
+    let unreadable = |detail: String| VideoError::Unreadable { path: path.to_owned(), detail };
+    let stderr = String::from_utf8_lossy(&out.stderr).trim().to_owned();
+    let (Some(w), Some(h)) = (field("width"), field("height")) else {
+        return Err(unreadable(if stderr.is_empty() { "no video stream".into() } else { last_line(&stderr) }));
+    };
+    let (mut width, mut height): (u32, u32) = match (w.parse(), h.parse()) {
+        (Ok(w), Ok(h)) if w > 0 && h > 0 => (w, h),
+        _ => return Err(unreadable(format!("ffprobe reports size {w}x{h}"))),
+    };
+    // ffmpeg rotates by the display matrix when decoding, so a quarter turn swaps the sides.
+    if let Some(r) = field("rotation").and_then(|r| r.parse::<f64>().ok())
+        && (r.abs() - 90.0).abs() < 1.0
+    {
+        std::mem::swap(&mut width, &mut height);
+    }
+    let fps = field("r_frame_rate")
+        .and_then(|r| {
+            let (n, d) = r.split_once('/').unwrap_or((r, "1"));
+            Some(n.parse::<f64>().ok()? / d.parse::<f64>().ok()?)
+        })
+        .filter(|f| f.is_finite() && *f > 0.0)
+        .ok_or_else(|| unreadable(format!("no frame rate ({:?})", field("r_frame_rate"))))?;
+    Ok(VideoInfo {
+        width,
+        height,
+        fps,
+        codec: field("codec_name").unwrap_or("unknown").to_owned(),
+        frames: field("nb_frames").and_then(|n| n.parse().ok()),
+    })
+}
+
+impl VideoSource {
+    /// Opens a video, every frame.
+    pub fn open(path: &Path) -> Result<VideoSource, VideoError> {
+        Self::open_with(path, VideoOptions::default())
+    }
+
+    /// Opens a video with options (frame sampling).
+    pub fn open_with(path: &Path, options: VideoOptions) -> Result<VideoSource, VideoError> {
+        let mut info = probe(path)?;
+        let mut cmd = Command::new("ffmpeg");
+        // -xerror: stop at the first decoding error instead of concealing it.
+        cmd.args(["-nostdin", "-hide_banner", "-v", "error", "-xerror", "-i"]).arg(path);
+        if let Some(every) = options.sample_every_s.filter(|s| *s > 0.0) {
+            cmd.args(["-vf", &format!("fps=1/{every}")]);
+            info.fps = 1.0 / every;
+            info.frames = None;
+        }
+        cmd.args(["-an", "-f", "rawvideo", "-pix_fmt", "rgb24", "pipe:1"]);
+        let mut child = cmd
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| spawn_error(path, "ffmpeg", e))?;
+        let stdout = child.stdout.take().expect("stdout was piped");
+        let stderr = child.stderr.take().expect("stderr was piped");
+        Ok(VideoSource {
+            path: path.to_owned(),
+            frame_period_ns: (1e9 / info.fps).round() as u64,
+            info,
+            child,
+            stdout,
+            stderr: Some(spawn_stderr_reader(stderr)),
+            frames_read: 0,
+            done: false,
+        })
+    }
+
+    /// The stream's properties.
+    pub fn info(&self) -> &VideoInfo {
+        &self.info
+    }
+
+    /// A frame buffer of this video's size, to pass to [`VideoSource::read_into`].
+    pub fn new_frame(&self) -> Frame {
+        Frame::new(self.info.width, self.info.height)
+    }
+
+    /// Decodes the next frame into `frame` (whose size must be the video's). `Ok(false)` at the
+    /// clean end of the video. The timestamp is frame index / fps, the sequence the frame index.
+    pub fn read_into(&mut self, frame: &mut Frame) -> Result<bool, VideoError> {
+        if (frame.width, frame.height) != (self.info.width, self.info.height)
+            || frame.rgb.len() != self.info.width as usize * self.info.height as usize * 3
+        {
+            return Err(VideoError::BufferSize {
+                path: self.path.clone(),
+                got_w: frame.width,
+                got_h: frame.height,
+                want_w: self.info.width,
+                want_h: self.info.height,
+            });
+        }
+        if self.done {
+            return Ok(false);
+        }
+        let mut filled = 0;
+        while filled < frame.rgb.len() {
+            match self.stdout.read(&mut frame.rgb[filled..]) {
+                Ok(0) => break,
+                Ok(n) => filled += n,
+                Err(e) if e.kind() == ErrorKind::Interrupted => {}
+                Err(source) => return Err(VideoError::Io { path: self.path.clone(), what: "reading ffmpeg's output", source }),
+            }
+        }
+        if filled == frame.rgb.len() {
+            frame.timestamp_ns = self.frames_read * self.frame_period_ns;
+            frame.sequence = self.frames_read;
+            self.frames_read += 1;
+            return Ok(true);
+        }
+        self.done = true;
+        let status =
+            self.child.wait().map_err(|source| VideoError::Io { path: self.path.clone(), what: "waiting for ffmpeg", source })?;
+        let stderr = self.stderr.take().and_then(|h| h.join().ok()).unwrap_or_default();
+        let corrupt = |detail: String| VideoError::Corrupt { path: self.path.clone(), frames_read: self.frames_read, detail };
+        if filled > 0 {
+            return Err(corrupt(format!("the last frame stops after {filled} of {} bytes", frame.rgb.len())));
+        }
+        if !status.success() || !stderr.trim().is_empty() {
+            let said = if stderr.trim().is_empty() { format!("ffmpeg exited with {status}") } else { last_line(&stderr) };
+            return Err(corrupt(said));
+        }
+        if self.frames_read == 0 {
+            return Err(corrupt("no frame could be decoded".into()));
+        }
+        if let Some(n) = self.info.frames
+            && self.frames_read + 1 < n
+        {
+            return Err(corrupt(format!("the container promises {n} frames")));
+        }
+        Ok(false)
+    }
+
+    /// Frames decoded so far.
+    pub fn frames_read(&self) -> u64 {
+        self.frames_read
+    }
+}
+
+impl Drop for VideoSource {
+    fn drop(&mut self) {
+        if !self.done {
+            // Stopped early on purpose: the child would block on a full pipe forever.
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+fn spawn_stderr_reader(mut stderr: ChildStderr) -> JoinHandle<String> {
+    std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = stderr.read_to_string(&mut s);
+        s
+    })
+}
+
+fn spawn_error(path: &Path, tool: &'static str, e: std::io::Error) -> VideoError {
+    if e.kind() == ErrorKind::NotFound {
+        VideoError::ToolMissing { tool }
+    } else {
+        VideoError::Io { path: path.to_owned(), what: "starting ffmpeg", source: e }
+    }
+}
+
+fn last_line(s: &str) -> String {
+    s.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("").trim().to_owned()
+}
