@@ -104,12 +104,14 @@ fn real_demo_recording_against_pose2sim() {
 fn demo_runs_and_writes_its_report() {
     let out_dir = tempfile::tempdir().unwrap();
     let out = out_dir.path().to_str().unwrap();
-    let j = json(&["demo", "--out", out, "--json"]);
+    // --detections: the bundled OpenPose detections, so these figures stay comparable with the
+    // fusion issue's; the BlazePose path is tested in pose2d_cli.rs.
+    let j = json(&["demo", "--detections", "--out", out, "--json"]);
     assert_eq!(j["frames"], 100);
     assert_eq!(j["safety_as_expected"], true, "{j}");
     let html = std::fs::read_to_string(PathBuf::from(out).join("report.html")).unwrap();
     assert!(html.contains("<svg") && html.contains("not a certified safety device"));
-    let text = hrc(&["demo", "--out", out]);
+    let text = hrc(&["demo", "--detections", "--out", out]);
     assert!(text.status.success());
     assert!(String::from_utf8_lossy(&text.stdout).contains("distance to Pose2Sim"));
 }

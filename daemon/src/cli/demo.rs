@@ -67,22 +67,33 @@ struct TwoD {
 /// The recording from BlazePose on each rig camera's video (videos/<camera>.mp4).
 fn recording_from_videos(a: &DemoArgs, rig: &calibration::Rig) -> Result<(real::Recording, TwoD)> {
     let dir = a.data.join("videos");
+    let mut videos: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .with_context(|| format!("{}: the demo's videos (--detections uses the bundled OpenPose detections instead)", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "mp4" || e == "webm" || e == "mkv"))
+        .collect();
+    videos.sort();
+    if videos.is_empty() {
+        anyhow::bail!("{}: no video (camNN.mp4) in the folder", dir.display());
+    }
     let mut cameras = Vec::new();
-    for cam in &rig.cameras {
-        let path = dir.join(format!("{}.mp4", cam.name));
-        if !path.is_file() {
-            anyhow::bail!(
-                "{}: no video for camera {} (the demo runs BlazePose on videos/<camera>.mp4; --detections uses the bundled OpenPose detections instead)",
-                path.display(),
-                cam.name
-            );
-        }
+    for path in videos {
+        let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let idx = rig.index_of_loose(&stem).with_context(|| {
+            let names: Vec<&str> = rig.cameras.iter().map(|c| c.name.as_str()).collect();
+            format!("{}: no camera named like '{stem}' in the rig (it has {})", path.display(), names.join(", "))
+        })?;
+        let cam = &rig.cameras[idx];
         let info = hal::video::probe(&path)?;
-        if let Some(note) = check_frame_size(&cam.name, (info.width, info.height), (cam.width_px, cam.height_px))? {
+        if let Some(note) = check_frame_size(&cam.name, (info.width, info.height), (cam.width_px, cam.height_px))
+            .with_context(|| format!("{}", path.display()))?
+        {
             tracing::warn!("{note}");
         }
-        cameras.push((cam.name.clone(), path));
+        cameras.push((stem, path, idx));
     }
+    let rig_index: Vec<usize> = cameras.iter().map(|c| c.2).collect();
+    let cameras: Vec<(String, PathBuf)> = cameras.into_iter().map(|(n, p, _)| (n, p)).collect();
     let cfg = match &a.config {
         Some(p) => Pose2dConfig::from_file(p)?,
         None => Pose2dConfig::default(),
@@ -94,7 +105,7 @@ fn recording_from_videos(a: &DemoArgs, rig: &calibration::Rig) -> Result<(real::
     bar.finish_and_clear();
     let n = runs.iter().map(|r| r.people.len()).max().unwrap_or(0);
     let rec = real::Recording {
-        cameras: runs.iter().map(|r| (rig.index_of(&r.name).expect("named from the rig"), r.name.clone())).collect(),
+        cameras: runs.iter().zip(&rig_index).map(|(r, &i)| (i, r.name.clone())).collect(),
         frame_numbers: (0..n as u64).collect(),
         poses: (0..n)
             .map(|f| runs.iter().map(|r| r.people.get(f).copied().flatten().map(|p| p.pose2d()).unwrap_or(EMPTY_POSE2D)).collect())
@@ -203,7 +214,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         let idx = frame.sequence as usize;
         let png = a.out.join(format!("{}.png", r.name));
         let detected = rec.poses.get(idx).map(|p| p[k]).unwrap_or(EMPTY_POSE2D);
-        crate::overlay::write_png(frame, &detected, track.get(idx), &rig.cameras[rec.cameras[k].0], 4, &png)
+        crate::overlay::write_png(frame, &detected, track.get(idx), &rig.cameras[rec.cameras[k].0], 2, &png)
             .with_context(|| format!("{}: cannot write the camera picture", png.display()))?;
         cam_svgs.push(format!(
             "<figure style=\"display:inline-block;margin:4px\"><img src=\"{n}.png\" alt=\"{n} frame {idx}\" width=\"270\"><figcaption>{n} frame {idx}: BlazePose (amber), fused 3D reprojected (blue)</figcaption></figure>",
