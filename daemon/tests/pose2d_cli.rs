@@ -124,7 +124,8 @@ fn demo_runs_blazepose_on_the_videos() {
     for cam in ["cam01", "cam02", "cam03", "cam04"] {
         assert!(html.contains(&format!("src=\"{cam}.png\"")), "{cam} picture not in the report");
         let png = image::open(out_dir.path().join(format!("{cam}.png"))).expect("a readable PNG").into_rgb8();
-        assert_eq!(png.dimensions(), (540, 960));
+        // Half size: cam01/02 decode to 1080x1920, cam03/04 to 1088x1920.
+        assert!(matches!(png.dimensions(), (540, 960) | (544, 960)), "{cam}: {:?}", png.dimensions());
         // The skeleton is drawn: amber pixels exist.
         assert!(png.pixels().filter(|p| p.0 == [255, 179, 0]).count() > 200, "{cam}: no skeleton drawn");
     }

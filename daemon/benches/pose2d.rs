@@ -1,0 +1,135 @@
+//! 2D pose time per camera-frame on the bundled 1080x1920 demo videos, from the decoded RGB frame
+//! to the 15 joints (letterbox/crop warp, ONNX Runtime inference, decoding, refinement,
+//! projection): tracking mode (the detector only on loss) and static mode (detector every frame),
+//! one stream; four cameras at once the way `demo` schedules them (one thread and one estimator
+//! per camera, 1 intra-op thread per session); and the ffmpeg decode of one frame, so that
+//! decode + pose per camera-frame can be added up. Frames are decoded once up front and replayed
+//! forwards then backwards so tracking follows a continuous motion for as long as criterion runs.
+
+use std::hint::black_box;
+use std::path::PathBuf;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use hal::frame::Frame;
+use hal::video::VideoSource;
+use hrc_guard::pose2d::{Mode, Pose2dConfig, PoseEstimator};
+
+const CAMS: [&str; 4] = ["cam01", "cam02", "cam03", "cam04"];
+const FRAMES: usize = 40;
+
+fn video(cam: &str) -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../data/pose2sim-demo/videos")).join(format!("{cam}.mp4"))
+}
+
+fn frames(cam: &str) -> Vec<Frame> {
+    let mut src = VideoSource::open(&video(cam)).expect("bundled video (needs ffmpeg)");
+    let mut out = Vec::with_capacity(FRAMES * 2);
+    let mut f = src.new_frame();
+    while out.len() < FRAMES && src.read_into(&mut f).expect("decodes") {
+        out.push(f.clone());
+    }
+    let back: Vec<Frame> = out.iter().rev().cloned().collect();
+    out.extend(back);
+    out
+}
+
+fn estimator(intra_threads: usize) -> PoseEstimator {
+    let cfg = Pose2dConfig { intra_threads, ..Pose2dConfig::default() };
+    PoseEstimator::new(&cfg).expect("models and libonnxruntime (run scripts/provision-models)")
+}
+
+fn single_stream(c: &mut Criterion) {
+    let f = frames("cam01");
+    let mut g = c.benchmark_group("pose2d_1cam");
+    g.sample_size(20).measurement_time(Duration::from_secs(8)).warm_up_time(Duration::from_secs(2));
+    for (name, mode, threads) in
+        [("tracking", Mode::Tracking, 1), ("tracking_intra2", Mode::Tracking, 2), ("static", Mode::Static, 1)]
+    {
+        let mut est = estimator(threads);
+        let mut i = 0;
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let p = est.estimate(&f[i % f.len()], mode).expect("inference");
+                i += 1;
+                black_box(p)
+            })
+        });
+        let c = est.counters();
+        eprintln!("{name}: {} frames, {} detector runs, {} without a person", c.frames, c.detector_runs, c.no_person);
+    }
+    g.finish();
+}
+
+/// Four workers, one per camera, each with its own estimator; one iteration = one 4-camera frame set.
+fn four_cameras(c: &mut Criterion) {
+    let mut txs = Vec::new();
+    let (done_tx, done_rx) = mpsc::channel::<()>();
+    let mut workers = Vec::new();
+    for cam in CAMS {
+        let (tx, rx) = mpsc::channel::<Option<usize>>();
+        let done = done_tx.clone();
+        let f = frames(cam);
+        workers.push(std::thread::spawn(move || {
+            let mut est = estimator(1);
+            done.send(()).unwrap();
+            while let Ok(Some(i)) = rx.recv() {
+                black_box(est.estimate(&f[i % f.len()], Mode::Tracking).expect("inference"));
+                done.send(()).unwrap();
+            }
+        }));
+        txs.push(tx);
+    }
+    for _ in CAMS {
+        done_rx.recv().unwrap();
+    }
+    let mut g = c.benchmark_group("pose2d_4cam");
+    g.sample_size(15).measurement_time(Duration::from_secs(10)).warm_up_time(Duration::from_secs(2));
+    let mut i = 0;
+    g.bench_function("tracking_frame_set", |b| {
+        b.iter(|| {
+            for tx in &txs {
+                tx.send(Some(i)).unwrap();
+            }
+            for _ in CAMS {
+                done_rx.recv().unwrap();
+            }
+            i += 1;
+        })
+    });
+    g.finish();
+    for tx in &txs {
+        tx.send(None).unwrap();
+    }
+    for w in workers {
+        w.join().unwrap();
+    }
+}
+
+fn decode(c: &mut Criterion) {
+    let mut g = c.benchmark_group("video_decode");
+    g.sample_size(10).measurement_time(Duration::from_secs(8));
+    for cam in ["cam01", "cam02"] {
+        g.bench_function(format!("{cam}_frame"), |b| {
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                let mut left = iters;
+                while left > 0 {
+                    let mut src = VideoSource::open(&video(cam)).expect("video");
+                    let mut f = src.new_frame();
+                    let t = Instant::now();
+                    while left > 0 && src.read_into(&mut f).expect("decodes") {
+                        left -= 1;
+                    }
+                    total += t.elapsed();
+                }
+                total
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, single_stream, four_cameras, decode);
+criterion_main!(benches);
