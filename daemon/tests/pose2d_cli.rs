@@ -173,11 +173,17 @@ fn missing_or_broken_onnxruntime_is_a_clear_error() {
         &["detect", "--video", &video("cam01"), "--json"],
         &[("HRC_GUARD_ONNXRUNTIME", "/nonexistent/libonnxruntime.so")],
     );
-    fails_with(&out, &["libonnxruntime not found at /nonexistent/libonnxruntime.so", "HRC_GUARD_ONNXRUNTIME", "provision-models"]);
+    fails_with(
+        &out,
+        &["libonnxruntime not found at /nonexistent/libonnxruntime.so", "HRC_GUARD_ONNXRUNTIME", "provision-models"],
+    );
     let dir = tempfile::tempdir().unwrap();
     let fake = dir.path().join("libonnxruntime.so");
     std::fs::write(&fake, b"not a shared object").unwrap();
-    let out = hrc_env(&["detect", "--video", &video("cam01"), "--json"], &[("HRC_GUARD_ONNXRUNTIME", fake.to_str().unwrap())]);
+    let out = hrc_env(
+        &["detect", "--video", &video("cam01"), "--json"],
+        &[("HRC_GUARD_ONNXRUNTIME", fake.to_str().unwrap())],
+    );
     fails_with(&out, &["libonnxruntime.so", "cannot load ONNX Runtime"]);
 }
 
@@ -189,7 +195,8 @@ fn frames_of_another_size_than_the_calibration_are_refused() {
     for sub in ["calibration", "pose-3d", "videos"] {
         std::fs::create_dir(root.join(sub)).unwrap();
     }
-    std::fs::copy(data("pose2sim-demo/calibration/Calib_qualisys.toml"), root.join("calibration/Calib_qualisys.toml")).unwrap();
+    std::fs::copy(data("pose2sim-demo/calibration/Calib_qualisys.toml"), root.join("calibration/Calib_qualisys.toml"))
+        .unwrap();
     for cam in ["cam01", "cam02", "cam04"] {
         std::fs::copy(video(cam), root.join(format!("videos/{cam}.mp4"))).unwrap();
     }
@@ -201,4 +208,20 @@ fn frames_of_another_size_than_the_calibration_are_refused() {
     assert!(status.success());
     let out = hrc_env(&["demo", "--data", root.to_str().unwrap(), "--out", root.join("r").to_str().unwrap()], &[]);
     fails_with(&out, &["cam03", "540x960", "calibration is for 1088x1920"]);
+}
+
+#[test]
+fn an_image_folder_is_a_source_too() {
+    let dir = tempfile::tempdir().unwrap();
+    let status = Command::new("ffmpeg")
+        .args(["-v", "error", "-i", &video("cam04"), "-frames:v", "3"])
+        .arg(dir.path().join("f%03d.png"))
+        .status()
+        .expect("ffmpeg");
+    assert!(status.success());
+    let j = json(&["detect", "--images", dir.path().to_str().unwrap(), "--json"]);
+    assert_eq!((j["width"].as_u64(), j["height"].as_u64()), (Some(1088), Some(1920)));
+    let frames = j["frames"].as_array().unwrap();
+    assert_eq!(frames.len(), 3);
+    assert!(frames.iter().all(|f| f["joints"].as_array().is_some_and(|a| a.len() == 15)), "{j}");
 }

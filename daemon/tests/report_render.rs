@@ -6,13 +6,17 @@ use std::path::Path;
 use std::process::Command;
 
 fn chromium() -> Option<&'static str> {
-    ["chromium", "chromium-browser"].into_iter().find(|c| Command::new(c).arg("--version").output().is_ok_and(|o| o.status.success()))
+    ["chromium", "chromium-browser"]
+        .into_iter()
+        .find(|c| Command::new(c).arg("--version").output().is_ok_and(|o| o.status.success()))
 }
 
 #[test]
 fn report_renders_in_headless_chromium() {
     let Some(browser) = chromium() else {
-        eprintln!("SKIPPED report_renders_in_headless_chromium: no `chromium` on PATH (Debian: apt-get install chromium)");
+        eprintln!(
+            "SKIPPED report_renders_in_headless_chromium: no `chromium` on PATH (Debian: apt-get install chromium)"
+        );
         return;
     };
     let dir = tempfile::tempdir().unwrap();
@@ -21,7 +25,11 @@ fn report_renders_in_headless_chromium() {
         .args(["demo", "--max-frames", "60", "--out", out.to_str().unwrap()])
         .output()
         .unwrap();
-    assert!(run.status.success(), "demo failed (run scripts/provision-models?): {}", String::from_utf8_lossy(&run.stderr));
+    assert!(
+        run.status.success(),
+        "demo failed (run scripts/provision-models?): {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
     let shot = dir.path().join("shot.png");
     let profile = dir.path().join("profile");
     let status = Command::new(browser)

@@ -62,7 +62,8 @@ impl ImageFolder {
     /// Lists the folder's images (sorted by name) and reads the first one's size. `fps` sets the
     /// timestamps (index / fps).
     pub fn open(dir: &Path, fps: f64) -> Result<ImageFolder, ImageFolderError> {
-        let entries = std::fs::read_dir(dir).map_err(|source| ImageFolderError::Folder { path: dir.to_owned(), source })?;
+        let entries =
+            std::fs::read_dir(dir).map_err(|source| ImageFolderError::Folder { path: dir.to_owned(), source })?;
         let mut files: Vec<PathBuf> = entries
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| {
@@ -103,7 +104,8 @@ impl ImageFolder {
     /// allocates; this source is for offline work, not the camera hot path.)
     pub fn read_into(&mut self, frame: &mut Frame) -> Result<bool, ImageFolderError> {
         let Some(path) = self.files.get(self.next) else { return Ok(false) };
-        let img = image::open(path).map_err(|e| ImageFolderError::Decode { path: path.clone(), detail: e.to_string() })?;
+        let img =
+            image::open(path).map_err(|e| ImageFolderError::Decode { path: path.clone(), detail: e.to_string() })?;
         let rgb = img.into_rgb8();
         if rgb.dimensions() != (self.width, self.height) {
             return Err(ImageFolderError::Size {

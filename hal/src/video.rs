@@ -231,7 +231,9 @@ impl VideoSource {
                 Ok(0) => break,
                 Ok(n) => filled += n,
                 Err(e) if e.kind() == ErrorKind::Interrupted => {}
-                Err(source) => return Err(VideoError::Io { path: self.path.clone(), what: "reading ffmpeg's output", source }),
+                Err(source) => {
+                    return Err(VideoError::Io { path: self.path.clone(), what: "reading ffmpeg's output", source });
+                }
             }
         }
         if filled == frame.rgb.len() {
@@ -241,15 +243,20 @@ impl VideoSource {
             return Ok(true);
         }
         self.done = true;
-        let status =
-            self.child.wait().map_err(|source| VideoError::Io { path: self.path.clone(), what: "waiting for ffmpeg", source })?;
+        let status = self.child.wait().map_err(|source| VideoError::Io {
+            path: self.path.clone(),
+            what: "waiting for ffmpeg",
+            source,
+        })?;
         let stderr = self.stderr.take().and_then(|h| h.join().ok()).unwrap_or_default();
-        let corrupt = |detail: String| VideoError::Corrupt { path: self.path.clone(), frames_read: self.frames_read, detail };
+        let corrupt =
+            |detail: String| VideoError::Corrupt { path: self.path.clone(), frames_read: self.frames_read, detail };
         if filled > 0 {
             return Err(corrupt(format!("the last frame stops after {filled} of {} bytes", frame.rgb.len())));
         }
         if !status.success() || !stderr.trim().is_empty() {
-            let said = if stderr.trim().is_empty() { format!("ffmpeg exited with {status}") } else { last_line(&stderr) };
+            let said =
+                if stderr.trim().is_empty() { format!("ffmpeg exited with {status}") } else { last_line(&stderr) };
             return Err(corrupt(said));
         }
         if self.frames_read == 0 {

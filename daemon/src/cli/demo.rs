@@ -13,14 +13,14 @@ use calibration::RigSource;
 use clap::Args;
 
 use crate::eval::{mean, median, real};
+use crate::fusion::FusionConfig;
+use crate::io::{openpose, trc};
 use crate::pose2d::frame_check::check_frame_size;
 use crate::pose2d::videos::{CameraRun, run_videos};
 use crate::pose2d::{Mode, Pose2dConfig};
-use crate::skeleton::EMPTY_POSE2D;
-use crate::fusion::FusionConfig;
-use crate::io::{openpose, trc};
 use crate::report;
 use crate::safety::{ActivityEstimate, RobotState, Scenario, StageHealth, replay};
+use crate::skeleton::EMPTY_POSE2D;
 
 /// Where the bundled recording lives in the source tree.
 pub const BUNDLED_DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/pose2sim-demo");
@@ -68,7 +68,9 @@ struct TwoD {
 fn recording_from_videos(a: &DemoArgs, rig: &calibration::Rig) -> Result<(real::Recording, TwoD)> {
     let dir = a.data.join("videos");
     let mut videos: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .with_context(|| format!("{}: the demo's videos (--detections uses the bundled OpenPose detections instead)", dir.display()))?
+        .with_context(|| {
+            format!("{}: the demo's videos (--detections uses the bundled OpenPose detections instead)", dir.display())
+        })?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|e| e == "mp4" || e == "webm" || e == "mkv"))
         .collect();
@@ -99,16 +101,24 @@ fn recording_from_videos(a: &DemoArgs, rig: &calibration::Rig) -> Result<(real::
         None => Pose2dConfig::default(),
     };
     let total: u64 = cameras.iter().map(|(_, p)| hal::video::probe(p).ok().and_then(|i| i.frames).unwrap_or(0)).sum();
-    let bar = crate::eval::progress(a.max_frames.map(|m| m * cameras.len() as u64).unwrap_or(total), "2D pose (BlazePose, 4 cameras)");
-    let runs = run_videos(&cameras, &cfg, Mode::Tracking, 50, a.max_frames, &|| bar.inc(1))
-        .context("2D pose on the demo videos (scripts/provision-models installs the models; --detections skips this stage)")?;
+    let bar = crate::eval::progress(
+        a.max_frames.map(|m| m * cameras.len() as u64).unwrap_or(total),
+        "2D pose (BlazePose, 4 cameras)",
+    );
+    let runs = run_videos(&cameras, &cfg, Mode::Tracking, 50, a.max_frames, &|| bar.inc(1)).context(
+        "2D pose on the demo videos (scripts/provision-models installs the models; --detections skips this stage)",
+    )?;
     bar.finish_and_clear();
     let n = runs.iter().map(|r| r.people.len()).max().unwrap_or(0);
     let rec = real::Recording {
         cameras: runs.iter().zip(&rig_index).map(|(r, &i)| (i, r.name.clone())).collect(),
         frame_numbers: (0..n as u64).collect(),
         poses: (0..n)
-            .map(|f| runs.iter().map(|r| r.people.get(f).copied().flatten().map(|p| p.pose2d()).unwrap_or(EMPTY_POSE2D)).collect())
+            .map(|f| {
+                runs.iter()
+                    .map(|r| r.people.get(f).copied().flatten().map(|p| p.pose2d()).unwrap_or(EMPTY_POSE2D))
+                    .collect()
+            })
             .collect(),
         crowded_frames: 0,
     };
@@ -122,7 +132,10 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let (rec, two_d) = if a.detections {
         let det_dir = a.data.join("pose-associated");
         let cams = openpose::read_cameras(&det_dir, None).context("the demo's detections")?;
-        (real::Recording::align(&rig, &cams, &det_dir)?, TwoD { source: format!("OpenPose detections in {}", det_dir.display()), runs: Vec::new() })
+        (
+            real::Recording::align(&rig, &cams, &det_dir)?,
+            TwoD { source: format!("OpenPose detections in {}", det_dir.display()), runs: Vec::new() },
+        )
     } else {
         recording_from_videos(&a, &rig)?
     };
@@ -206,7 +219,11 @@ pub fn run(a: DemoArgs) -> Result<()> {
         ),
     ];
     std::fs::create_dir_all(&a.out).with_context(|| format!("{}: cannot create the report folder", a.out.display()))?;
-    let mid = if two_d.runs.is_empty() { rec.frame_numbers.len() / 2 } else { 50.min(rec.frame_numbers.len().saturating_sub(1)) };
+    let mid = if two_d.runs.is_empty() {
+        rec.frame_numbers.len() / 2
+    } else {
+        50.min(rec.frame_numbers.len().saturating_sub(1))
+    };
     let mut cam_svgs: Vec<String> =
         (0..rec.cameras.len()).map(|k| report::camera_svg(&rig, &rec, k, mid, &track)).collect();
     for (k, r) in two_d.runs.iter().enumerate() {

@@ -111,10 +111,15 @@ pub fn run(a: DetectArgs) -> Result<()> {
     let bar = crate::eval::progress(source.len_hint().unwrap_or(0), "2D pose");
     let mut frames = Vec::new();
     let mut ms = Vec::new();
+    let mut cpu_ms = Vec::new();
     while a.max_frames.is_none_or(|m| (frames.len() as u64) < m) && source.read_into(&mut frame)? {
         let t = Instant::now();
+        let c0 = thread_cpu_ns();
         let person = est.estimate(&frame, mode).with_context(|| format!("frame {}", frame.sequence))?;
         ms.push(t.elapsed().as_secs_f64() * 1000.0);
+        if let (Some(a), Some(b)) = (c0, thread_cpu_ns()) {
+            cpu_ms.push((b.saturating_sub(a)) as f64 * 1e-6);
+        }
         bar.inc(1);
         if !a.json {
             match &person {
@@ -150,9 +155,18 @@ pub fn run(a: DetectArgs) -> Result<()> {
             "joint_names": crate::skeleton::Joint::ALL.iter().map(|j| j.name()).collect::<Vec<_>>(),
             "detector_runs": c.detector_runs,
             "pose2d_ms_mean": crate::eval::num(crate::eval::mean(&ms)),
+            "pose2d_ms_median": crate::eval::num(crate::eval::median(&ms)),
+            "pose2d_thread_cpu_ms_median": crate::eval::num(crate::eval::median(&cpu_ms)),
             "frames": frames,
         });
         println!("{}", serde_json::to_string(&doc)?);
     }
     Ok(())
+}
+
+/// CPU time this thread has run, ns (Linux `/proc/thread-self/schedstat`): with one intra-op thread
+/// per session, inference runs on the calling thread, so this is the pose2d cost without the time
+/// other processes on a shared machine take from it. `None` where the file does not exist.
+fn thread_cpu_ns() -> Option<u64> {
+    std::fs::read_to_string("/proc/thread-self/schedstat").ok()?.split_whitespace().next()?.parse().ok()
 }

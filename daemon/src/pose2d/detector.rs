@@ -76,7 +76,8 @@ impl DetectionDecoder {
             let b = &raw_boxes[i * BOX_VALUES..(i + 1) * BOX_VALUES];
             let (xc, yc) = (b[0] / scale + anchor[0], b[1] / scale + anchor[1]);
             let (w, h) = (b[2] / scale, b[3] / scale);
-            let keypoints = std::array::from_fn(|k| [b[4 + 2 * k] / scale + anchor[0], b[5 + 2 * k] / scale + anchor[1]]);
+            let keypoints =
+                std::array::from_fn(|k| [b[4 + 2 * k] / scale + anchor[0], b[5 + 2 * k] / scale + anchor[1]]);
             self.raw.push(Detection {
                 score,
                 bbox: [xc - 0.5 * w, yc - 0.5 * h, xc + 0.5 * w, yc + 0.5 * h],

@@ -59,7 +59,13 @@ fn sigmoid(x: f32) -> f32 {
 
 /// Decodes `raw` (39 x 5) with `heatmap` (64 x 64 x 39, NHWC logits; `None`: no refinement) for a
 /// crop taken at `roi`, into `out`.
-pub fn decode(raw: &[f32], heatmap: Option<&[f32]>, roi: &Roi, refine: RefineParams, out: &mut [Landmark; MODEL_LANDMARKS]) {
+pub fn decode(
+    raw: &[f32],
+    heatmap: Option<&[f32]>,
+    roi: &Roi,
+    refine: RefineParams,
+    out: &mut [Landmark; MODEL_LANDMARKS],
+) {
     let side = LANDMARK_INPUT_PX as f32;
     for (i, lm) in out.iter_mut().enumerate() {
         let v = &raw[i * LANDMARK_VALUES..(i + 1) * LANDMARK_VALUES];
@@ -131,7 +137,8 @@ mod tests {
     #[test]
     fn projection_undoes_the_crop() {
         // ROI: centre (0.5, 0.5), a quarter of the image, turned 90 degrees.
-        let roi = Roi { x_centre: 0.5, y_centre: 0.5, width: 0.25, height: 0.25, rotation: std::f32::consts::FRAC_PI_2 };
+        let roi =
+            Roi { x_centre: 0.5, y_centre: 0.5, width: 0.25, height: 0.25, rotation: std::f32::consts::FRAC_PI_2 };
         let mut out = [Landmark::default(); MODEL_LANDMARKS];
         // A point right of the crop's centre lands below the ROI centre in the image.
         decode(&raw_at(192.0, 128.0), None, &roi, RefineParams::default(), &mut out);

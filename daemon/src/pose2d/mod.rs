@@ -106,7 +106,11 @@ impl std::fmt::Debug for PoseEstimator {
 }
 
 /// Finds the output whose element count is `n` (the models' outputs differ in size).
-fn output_by_len<'a>(outputs: &'a ort::session::SessionOutputs<'_>, n: usize, model: &'static str) -> Result<&'a [f32], Pose2dError> {
+fn output_by_len<'a>(
+    outputs: &'a ort::session::SessionOutputs<'_>,
+    n: usize,
+    model: &'static str,
+) -> Result<&'a [f32], Pose2dError> {
     for i in 0..outputs.len() {
         if let Ok((_, data)) = outputs[i].try_extract_tensor::<f32>()
             && data.len() == n
@@ -157,7 +161,8 @@ impl PoseEstimator {
     }
 
     fn self_check(&mut self) -> Result<(), Pose2dError> {
-        let wrong = |path: &PathBuf, e: Pose2dError| Pose2dError::ModelLoad { path: path.clone(), detail: e.to_string() };
+        let wrong =
+            |path: &PathBuf, e: Pose2dError| Pose2dError::ModelLoad { path: path.clone(), detail: e.to_string() };
         self.run_detector().map_err(|e| wrong(&self.detector_path, e))?;
         self.run_landmarks(&Roi { x_centre: 0.5, y_centre: 0.5, width: 1.0, height: 1.0, rotation: 0.0 })
             .map_err(|e| wrong(&self.landmark_path, e))?;
@@ -232,8 +237,9 @@ impl PoseEstimator {
 
     fn run_detector(&mut self) -> Result<(), Pose2dError> {
         self.counters.detector_runs += 1;
-        let input = TensorRef::from_array_view(([1usize, DETECTOR_INPUT_PX, DETECTOR_INPUT_PX, 3], &self.detector_input[..]))
-            .map_err(inference("pose_detection"))?;
+        let input =
+            TensorRef::from_array_view(([1usize, DETECTOR_INPUT_PX, DETECTOR_INPUT_PX, 3], &self.detector_input[..]))
+                .map_err(inference("pose_detection"))?;
         let outputs = self.detector.run(ort::inputs![input]).map_err(inference("pose_detection"))?;
         let boxes = output_by_len(&outputs, NUM_ANCHORS * BOX_VALUES, "pose_detection")?;
         let scores = output_by_len(&outputs, NUM_ANCHORS, "pose_detection")?;
@@ -245,8 +251,9 @@ impl PoseEstimator {
     /// `self.landmarks`).
     fn run_landmarks(&mut self, roi: &Roi) -> Result<f32, Pose2dError> {
         self.counters.landmark_runs += 1;
-        let input = TensorRef::from_array_view(([1usize, LANDMARK_INPUT_PX, LANDMARK_INPUT_PX, 3], &self.landmark_input[..]))
-            .map_err(inference("pose_landmark_full"))?;
+        let input =
+            TensorRef::from_array_view(([1usize, LANDMARK_INPUT_PX, LANDMARK_INPUT_PX, 3], &self.landmark_input[..]))
+                .map_err(inference("pose_landmark_full"))?;
         let outputs = self.landmark.run(ort::inputs![input]).map_err(inference("pose_landmark_full"))?;
         let raw = output_by_len(&outputs, MODEL_LANDMARKS * LANDMARK_VALUES, "pose_landmark_full")?;
         let heatmap = output_by_len(&outputs, HEATMAP_PX * HEATMAP_PX * MODEL_LANDMARKS, "pose_landmark_full")?;
@@ -255,7 +262,12 @@ impl PoseEstimator {
         Ok(flag)
     }
 
-    fn landmarks_at(&mut self, frame: &Frame, roi: Roi, detection_score: Option<f32>) -> Result<Option<Person>, Pose2dError> {
+    fn landmarks_at(
+        &mut self,
+        frame: &Frame,
+        roi: Roi,
+        detection_score: Option<f32>,
+    ) -> Result<Option<Person>, Pose2dError> {
         let [cx, cy, w, h] = roi.to_pixels(frame.width, frame.height);
         warp::warp_rect(
             frame,
@@ -268,7 +280,8 @@ impl PoseEstimator {
             0.0,
         );
         let presence = self.run_landmarks(&roi)?;
-        if !(presence >= self.min_tracking_score) {
+        // A NaN presence (a broken model) counts as lost, too.
+        if presence.is_nan() || presence < self.min_tracking_score {
             self.tracked = None;
             return Ok(None);
         }

@@ -45,7 +45,8 @@ impl Roi {
 
     /// Whether the ROI is usable: finite, non-degenerate and overlapping the image.
     pub fn is_usable(&self) -> bool {
-        let finite = [self.x_centre, self.y_centre, self.width, self.height, self.rotation].iter().all(|v| v.is_finite());
+        let finite =
+            [self.x_centre, self.y_centre, self.width, self.height, self.rotation].iter().all(|v| v.is_finite());
         finite
             && self.width > 1e-4
             && self.height > 1e-4

@@ -30,7 +30,9 @@ const HOW_TO_PROVISION: &str = "run scripts/provision-models (see the README's p
 #[derive(Debug, thiserror::Error)]
 pub enum Pose2dError {
     /// libonnxruntime.so is not where it was looked for.
-    #[error("libonnxruntime not found at {path} (from {origin}); {HOW_TO_PROVISION}, or point {ENV_ONNXRUNTIME} or the config's [pose2d] onnxruntime at it")]
+    #[error(
+        "libonnxruntime not found at {path} (from {origin}); {HOW_TO_PROVISION}, or point {ENV_ONNXRUNTIME} or the config's [pose2d] onnxruntime at it"
+    )]
     OnnxRuntimeMissing {
         /// The path tried.
         path: PathBuf,
@@ -46,7 +48,9 @@ pub enum Pose2dError {
         detail: String,
     },
     /// A model file is missing.
-    #[error("model file {path} not found (from {origin}); {HOW_TO_PROVISION}, or point {ENV_MODELS_DIR} or the config's [pose2d] models_dir at the folder with {DETECTOR_FILE} and {LANDMARK_FILE}")]
+    #[error(
+        "model file {path} not found (from {origin}); {HOW_TO_PROVISION}, or point {ENV_MODELS_DIR} or the config's [pose2d] models_dir at the folder with {DETECTOR_FILE} and {LANDMARK_FILE}"
+    )]
     ModelMissing {
         /// The file.
         path: PathBuf,
@@ -136,7 +140,9 @@ impl Pose2dConfig {
         if self.intra_threads == 0 || self.intra_threads > 64 {
             return Err(format!("intra_threads = {} (1..=64)", self.intra_threads));
         }
-        for (name, v) in [("min_detection_score", self.min_detection_score), ("min_tracking_score", self.min_tracking_score)] {
+        for (name, v) in
+            [("min_detection_score", self.min_detection_score), ("min_tracking_score", self.min_tracking_score)]
+        {
             if !(0.0..=1.0).contains(&v) {
                 return Err(format!("{name} = {v} (0..=1)"));
             }

@@ -65,9 +65,7 @@ pub fn run_videos(
     std::thread::scope(|s| {
         let handles: Vec<_> = cameras
             .iter()
-            .map(|(name, path)| {
-                s.spawn(move || run_one(name, path, cfg, mode, snapshot_index, max_frames, on_frame))
-            })
+            .map(|(name, path)| s.spawn(move || run_one(name, path, cfg, mode, snapshot_index, max_frames, on_frame)))
             .collect();
         handles.into_iter().map(|h| h.join().expect("a camera thread panicked")).collect()
     })
@@ -105,7 +103,8 @@ fn run_one(
             break;
         }
         let t1 = Instant::now();
-        let person = est.estimate(&frame, mode).map_err(|source| CameraRunError::Pose { camera: name.to_owned(), source })?;
+        let person =
+            est.estimate(&frame, mode).map_err(|source| CameraRunError::Pose { camera: name.to_owned(), source })?;
         run.decode_ms.push((t1 - t0).as_secs_f64() * 1e3);
         run.pose_ms.push(t1.elapsed().as_secs_f64() * 1e3);
         if frame.sequence == snapshot_index {

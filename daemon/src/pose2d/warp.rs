@@ -49,10 +49,7 @@ pub fn warp_rect(
     // Source step per output pixel along u and v.
     let du = [rect.w / out_w as f32 * cos, rect.w / out_w as f32 * sin];
     let dv = [-rect.h / out_h as f32 * sin, rect.h / out_h as f32 * cos];
-    let origin = [
-        rect.cx - 0.5 * rect.w * cos + 0.5 * rect.h * sin,
-        rect.cy - 0.5 * rect.w * sin - 0.5 * rect.h * cos,
-    ];
+    let origin = [rect.cx - 0.5 * rect.w * cos + 0.5 * rect.h * sin, rect.cy - 0.5 * rect.w * sin - 0.5 * rect.h * cos];
     let (fw, fh) = (frame.width as i64, frame.height as i64);
     let stride = frame.width as usize * 3;
     let px = &frame.rgb;
