@@ -37,3 +37,22 @@ mod tests {
         }
     }
 }
+
+/// `CLOCK_MONOTONIC` in nanoseconds since boot: the clock the kernel stamps V4L2 buffers with, so a
+/// frame's timestamp and "now" can be compared directly (std's `Instant` hides its origin).
+pub fn kernel_monotonic_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// The [`Clock`] reading [`kernel_monotonic_ns`].
+#[derive(Debug, Default, Clone, Copy)]
+pub struct KernelMonotonicClock;
+
+impl Clock for KernelMonotonicClock {
+    fn now_ns(&self) -> u64 {
+        kernel_monotonic_ns()
+    }
+}

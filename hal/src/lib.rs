@@ -7,3 +7,5 @@ pub mod can;
 pub mod clock;
 pub mod frame;
 pub mod gpio;
+pub mod mjpeg;
+pub mod v4l2;

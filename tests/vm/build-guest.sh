@@ -51,7 +51,7 @@ if [ ! -f gpiosim.stamp ]; then
   rm -rf src
   touch gpiosim.stamp
 fi
-INIT_SUM=$(sha256sum "$HERE/guest/init" | cut -c1-16)
+INIT_SUM=$(cat "$HERE/guest/init" "$HERE/build-guest.sh" | sha256sum | cut -c1-16)
 if [ ! -f initrd.cpio.gz ] || [ "$(cat initrd.sum 2>/dev/null)" != "$INIT_SUM" ]; then
   log "building initramfs"
   W=$(mktemp -d "$CACHE/irfs.XXXX")
@@ -60,7 +60,7 @@ if [ ! -f initrd.cpio.gz ] || [ "$(cat initrd.sum 2>/dev/null)" != "$INIT_SUM" ]
   for a in $(/bin/busybox --list); do [ -e "$W/bin/$a" ] || ln -s busybox "$W/bin/$a"; done
   ln -s bin "$W/sbin"
   : > "$W/etc/modules.list"
-  for m in configfs can_raw vcan vivid; do
+  for m in configfs can_raw vcan vivid virtio_pci 9pnet_virtio 9p; do
     modprobe -d k -S "$KVER" --show-depends "$m" | awk '$1=="insmod"{print $2}'
   done | awk '!seen[$0]++' | while read -r ko; do
     b=$(basename "$ko"); cp "$ko" "$W/lib/modules/$b"

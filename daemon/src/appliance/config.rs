@@ -1,0 +1,217 @@
+//! The appliance's own configuration (`/etc/hrc-guard/appliance.toml`): capture settings, the 2D
+//! stage, outputs, supervisor deadlines, metrics. Cameras (names and stable device paths) and
+//! everything the safety decision depends on stay in the safety config it points to.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+/// `appliance.toml`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ApplianceConfig {
+    /// The safety config (zones, cameras, faults), relative to this file's folder.
+    pub safety: PathBuf,
+    /// Capture.
+    pub capture: CaptureConfig,
+    /// The 2D stage.
+    pub pose2d: Pose2dConfig,
+    /// Outputs.
+    pub outputs: OutputsConfig,
+    /// Supervisor deadlines.
+    #[serde(default)]
+    pub supervisor: SupervisorConfig,
+    /// Prometheus text metrics on this address (localhost only), e.g. "127.0.0.1:9187"; none if absent.
+    pub metrics_addr: Option<String>,
+}
+
+/// `[capture]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CaptureConfig {
+    /// Width, px.
+    pub width: u32,
+    /// Height, px.
+    pub height: u32,
+    /// Frames per second, set on every camera.
+    pub fps: u32,
+    /// "yuyv" or "mjpeg".
+    pub format: String,
+    /// Frames further apart than this do not make a set, ms.
+    pub frame_set_tolerance_ms: f64,
+    /// A camera repeating the same image this many frames in a row is flagged frozen.
+    #[serde(default = "default_frozen_frames")]
+    pub frozen_after_frames: u32,
+}
+
+fn default_frozen_frames() -> u32 {
+    5
+}
+
+/// `[pose2d]`: which 2D stage runs.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pose2dConfig {
+    /// "absent" (no 2D stage: the engine sees the model missing and holds STOP) or "recorded"
+    /// (replays recorded per-camera 2D detections onto the live frame sets).
+    pub stage: String,
+    /// For "recorded": OpenPose JSON folders, one per camera, named like the cameras.
+    pub detections: Option<PathBuf>,
+    /// The rig calibration (Pose2Sim TOML), needed by fusion.
+    pub calibration: Option<PathBuf>,
+}
+
+/// `[outputs]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputsConfig {
+    /// Output cycle (CAN message period, supervisor check), ms.
+    pub cycle_ms: u32,
+    /// GPIO, if wired.
+    pub gpio: Option<GpioSection>,
+    /// CAN, if wired.
+    pub can: Option<CanSection>,
+}
+
+/// `[outputs.gpio]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GpioSection {
+    /// Chip device (`/dev/gpiochipN`, or a udev symlink).
+    pub chip: PathBuf,
+    /// STOP line offset.
+    pub stop_line: u32,
+    /// WARN line offset.
+    pub warn_line: Option<u32>,
+    /// "level" or "dynamic".
+    pub mode: String,
+    /// Square-wave rate in dynamic mode, Hz.
+    pub dynamic_hz: Option<f64>,
+}
+
+/// `[outputs.can]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CanSection {
+    /// Interface, e.g. "can0".
+    pub iface: String,
+    /// Identifier of the normal frame (the inverted copy is +1).
+    pub base_id: u16,
+}
+
+/// `[supervisor]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SupervisorConfig {
+    /// The pipeline thread must complete a cycle within this, ms.
+    pub pipeline_deadline_ms: f64,
+    /// A camera thread must report within this (frame, or a capture error), ms.
+    pub capture_deadline_ms: f64,
+    /// The 2D stage's per-set budget, ms.
+    pub pose2d_budget_ms: f64,
+    /// Fusion's per-set budget, ms.
+    pub fusion_budget_ms: f64,
+}
+
+impl Default for SupervisorConfig {
+    fn default() -> Self {
+        SupervisorConfig { pipeline_deadline_ms: 150.0, capture_deadline_ms: 500.0, pose2d_budget_ms: 80.0, fusion_budget_ms: 20.0 }
+    }
+}
+
+/// Loading or checking failed; names the file and key.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {what}")]
+pub struct ApplianceConfigError {
+    /// File.
+    pub path: PathBuf,
+    /// What is wrong.
+    pub what: String,
+}
+
+impl ApplianceConfig {
+    /// Reads and checks `path`; relative paths inside are resolved against its folder.
+    pub fn load(path: &Path) -> Result<ApplianceConfig, ApplianceConfigError> {
+        let err = |what: String| ApplianceConfigError { path: path.to_path_buf(), what };
+        let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
+        let mut c: ApplianceConfig = toml::from_str(&text).map_err(|e| err(e.to_string()))?;
+        let base = path.parent().unwrap_or(Path::new("."));
+        let resolve = |p: &mut PathBuf| {
+            if p.is_relative() {
+                *p = base.join(&*p);
+            }
+        };
+        resolve(&mut c.safety);
+        c.pose2d.detections.as_mut().map(resolve);
+        c.pose2d.calibration.as_mut().map(resolve);
+        c.check().map_err(err)?;
+        Ok(c)
+    }
+
+    fn check(&self) -> Result<(), String> {
+        let cap = &self.capture;
+        if !(1..=240).contains(&cap.fps) {
+            return Err(format!("capture.fps = {}: must be 1..=240", cap.fps));
+        }
+        if cap.width == 0 || cap.height == 0 || cap.width % 2 != 0 {
+            return Err(format!("capture: {}x{} is not a valid (even-width) size", cap.width, cap.height));
+        }
+        if hal::v4l2::PixelFormat::from_name(&cap.format).is_none() {
+            return Err(format!("capture.format = \"{}\": expected \"yuyv\" or \"mjpeg\"", cap.format));
+        }
+        if !(cap.frame_set_tolerance_ms.is_finite() && cap.frame_set_tolerance_ms > 0.0) {
+            return Err("capture.frame_set_tolerance_ms must be > 0".into());
+        }
+        match self.pose2d.stage.as_str() {
+            "absent" => {}
+            "recorded" => {
+                if self.pose2d.detections.is_none() || self.pose2d.calibration.is_none() {
+                    return Err("pose2d.stage = \"recorded\" needs pose2d.detections and pose2d.calibration".into());
+                }
+            }
+            s => return Err(format!("pose2d.stage = \"{s}\": expected \"absent\" or \"recorded\"")),
+        }
+        if !(5..=1000).contains(&self.outputs.cycle_ms) {
+            return Err(format!("outputs.cycle_ms = {}: must be 5..=1000", self.outputs.cycle_ms));
+        }
+        if self.outputs.gpio.is_none() && self.outputs.can.is_none() {
+            return Err("outputs: neither [outputs.gpio] nor [outputs.can]: the box would have no stop output".into());
+        }
+        if let Some(g) = &self.outputs.gpio {
+            match (g.mode.as_str(), g.dynamic_hz) {
+                ("level", _) => {}
+                ("dynamic", Some(hz)) if hz > 0.0 && hz * 2.0 <= 1000.0 / f64::from(self.outputs.cycle_ms) + 1e-9 => {}
+                ("dynamic", hz) => {
+                    return Err(format!(
+                        "outputs.gpio.dynamic_hz = {hz:?}: needs a value > 0 and at most half the output rate ({} Hz)",
+                        500.0 / f64::from(self.outputs.cycle_ms)
+                    ));
+                }
+                (m, _) => return Err(format!("outputs.gpio.mode = \"{m}\": expected \"level\" or \"dynamic\"")),
+            }
+        }
+        if let Some(c) = &self.outputs.can
+            && c.base_id >= 0x7FF
+        {
+            return Err(format!("outputs.can.base_id = 0x{:X}: it and +1 must be 11-bit ids", c.base_id));
+        }
+        let s = &self.supervisor;
+        for (k, v) in [
+            ("pipeline_deadline_ms", s.pipeline_deadline_ms),
+            ("capture_deadline_ms", s.capture_deadline_ms),
+            ("pose2d_budget_ms", s.pose2d_budget_ms),
+            ("fusion_budget_ms", s.fusion_budget_ms),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("supervisor.{k} = {v}: must be > 0"));
+            }
+        }
+        if let Some(a) = &self.metrics_addr {
+            let addr: std::net::SocketAddr = a.parse().map_err(|_| format!("metrics_addr = \"{a}\": not ip:port"))?;
+            if !addr.ip().is_loopback() {
+                return Err(format!("metrics_addr = \"{a}\": metrics are served on localhost only"));
+            }
+        }
+        Ok(())
+    }
+}
