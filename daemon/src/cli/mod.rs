@@ -3,9 +3,12 @@
 //! their chain of causes.
 
 pub mod calibrate;
+mod can_monitor;
 mod config_cmd;
 mod demo;
 mod eval;
+mod measure;
+mod run;
 
 use clap::{Parser, Subcommand};
 
@@ -35,6 +38,12 @@ pub enum Command {
     /// Measure the fusion methods (simulated on ground truth, or on a real recording).
     #[command(subcommand)]
     Eval(eval::EvalCommand),
+    /// The daemon on the box: cameras, pipeline, safety engine, GPIO/CAN outputs, supervisor.
+    Run(run::RunArgs),
+    /// Receive and validate the CAN safety stream (CRC, inverted copy, counter, timeout).
+    CanMonitor(can_monitor::CanMonitorArgs),
+    /// Inject a fault and time the outputs' way to STOP (virtual-hardware tests, commissioning).
+    MeasureReaction(measure::MeasureArgs),
 }
 
 /// Runs the binary; the exit code is 0 on success, 1 on an error, 2 on a usage error.
@@ -53,6 +62,9 @@ pub fn main() -> std::process::ExitCode {
         Command::Config(c) => config_cmd::run(c),
         Command::Demo(a) => demo::run(a),
         Command::Eval(c) => eval::run(c),
+        Command::Run(a) => run::run(a),
+        Command::CanMonitor(a) => can_monitor::run(a),
+        Command::MeasureReaction(a) => measure::run(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

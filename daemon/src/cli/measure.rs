@@ -1,0 +1,156 @@
+//! `hrc-guard measure-reaction`: injects a fault (runs a shell command) and times how long the
+//! outputs take to reach STOP, watched from outside the daemon the way the robot sees them: the
+//! GPIO line's value (a file: gpio-sim's sysfs in the test guest, or a loopback input's value)
+//! and the CAN stream (validated like can-monitor; a receiver timeout counts as STOP at the
+//! moment it fires). Used by the virtual-hardware tests and for commissioning a box.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use hal::can::codec::{DEFAULT_BASE_ID, RECEIVER_TIMEOUT_MS};
+use hal::can::{CanListener, Received, Receiver, WireState};
+use hal::clock::kernel_monotonic_ns;
+use serde::Serialize;
+
+/// Options of `measure-reaction`.
+#[derive(Debug, Args)]
+pub struct MeasureArgs {
+    /// Shell command that causes the fault.
+    #[arg(long)]
+    pub fault: String,
+    /// A file holding the STOP line's value ("0"/"1").
+    #[arg(long)]
+    pub gpio_value: Option<PathBuf>,
+    /// The STOP line is a dynamic (square-wave) output: STOP = low for longer than --hold-ms.
+    #[arg(long)]
+    pub dynamic: bool,
+    /// For --dynamic: how long the line must stay low to count as stopped, ms.
+    #[arg(long, default_value_t = 250.0)]
+    pub hold_ms: f64,
+    /// CAN interface carrying the safety stream.
+    #[arg(long)]
+    pub can: Option<String>,
+    /// CAN base id.
+    #[arg(long, default_value_t = DEFAULT_BASE_ID)]
+    pub base_id: u16,
+    /// Wait at most this long for the outputs to show "may run" before the fault, s.
+    #[arg(long, default_value_t = 30.0)]
+    pub ready_timeout_s: f64,
+    /// Give up waiting for STOP after this, ms.
+    #[arg(long, default_value_t = 3000.0)]
+    pub timeout_ms: f64,
+    /// Print one JSON document.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The result.
+#[derive(Debug, Serialize)]
+pub struct Reaction {
+    /// The fault command.
+    pub fault: String,
+    /// Fault to GPIO STOP, ms (None: not watched or not reached).
+    pub gpio_ms: Option<f64>,
+    /// Fault to CAN STOP, ms.
+    pub can_ms: Option<f64>,
+    /// "stop_message" or "receiver_timeout".
+    pub can_how: Option<String>,
+}
+
+fn read_value(p: &PathBuf) -> Result<bool> {
+    let s = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
+    Ok(s.trim() == "1")
+}
+
+/// Runs the measurement.
+pub fn run(a: MeasureArgs) -> Result<()> {
+    if a.gpio_value.is_none() && a.can.is_none() {
+        bail!("nothing to watch: give --gpio-value and/or --can");
+    }
+    let listener = a.can.as_deref().map(|i| CanListener::open(i, a.base_id)).transpose()?;
+    let mut rx = Receiver::new(a.base_id, RECEIVER_TIMEOUT_MS);
+    let ms = |ns: u64| ns as f64 * 1e-6;
+    // Wait for "may run" on everything watched.
+    let t_wait = kernel_monotonic_ns();
+    let (mut gpio_run, mut can_run) = (a.gpio_value.is_none(), listener.is_none());
+    let mut last_high_ns = 0u64;
+    while !(gpio_run && can_run) {
+        let now = kernel_monotonic_ns();
+        if ms(now - t_wait) > a.ready_timeout_s * 1000.0 {
+            bail!("the outputs never showed RUN within {} s (gpio {gpio_run}, can {can_run})", a.ready_timeout_s);
+        }
+        if let Some(p) = &a.gpio_value {
+            if read_value(p)? {
+                last_high_ns = now;
+                gpio_run = true;
+            } else if !a.dynamic {
+                gpio_run = false;
+            }
+        }
+        if let Some(l) = &listener {
+            if let Some(Received::Data { id, data, len }) = l.recv(Duration::from_millis(1))?
+                && let Ok(Some(m)) = rx.feed(id, &data[..len], kernel_monotonic_ns())
+            {
+                can_run = m.state != WireState::Stop;
+            }
+        } else {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+    let t0 = kernel_monotonic_ns();
+    let mut child = std::process::Command::new("sh").arg("-c").arg(&a.fault).spawn().context("running the fault command")?;
+    let (mut gpio_ms, mut can_ms, mut can_how) = (None, None, None);
+    let mut low_since: Option<u64> = None;
+    loop {
+        let now = kernel_monotonic_ns();
+        if ms(now - t0) > a.timeout_ms {
+            break;
+        }
+        if let (Some(p), None) = (&a.gpio_value, gpio_ms) {
+            let high = read_value(p)?;
+            if high {
+                last_high_ns = now;
+                low_since = None;
+            } else {
+                let since = *low_since.get_or_insert(now);
+                if !a.dynamic {
+                    gpio_ms = Some(ms(since.saturating_sub(t0)));
+                } else if ms(now - since) >= a.hold_ms {
+                    // The wave stopped: STOP from the moment it was last seen high.
+                    gpio_ms = Some(ms(last_high_ns.max(t0) - t0));
+                }
+            }
+        }
+        if let (Some(l), None) = (&listener, can_ms) {
+            if let Some(Received::Data { id, data, len }) = l.recv(Duration::from_millis(1))? {
+                let now = kernel_monotonic_ns();
+                if let Ok(Some(m)) = rx.feed(id, &data[..len], now)
+                    && m.state == WireState::Stop
+                {
+                    can_ms = Some(ms(now - t0));
+                    can_how = Some("stop_message".to_string());
+                }
+            }
+            let now = kernel_monotonic_ns();
+            if can_ms.is_none() && rx.check_timeout(t0, now).is_err() {
+                can_ms = Some(ms(now - t0));
+                can_how = Some("receiver_timeout".to_string());
+            }
+        } else {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        if (a.gpio_value.is_none() || gpio_ms.is_some()) && (listener.is_none() || can_ms.is_some()) {
+            break;
+        }
+    }
+    let _ = child.wait();
+    let r = Reaction { fault: a.fault, gpio_ms, can_ms, can_how };
+    if a.json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        eprintln!("{r:?}");
+    }
+    Ok(())
+}

@@ -1,0 +1,164 @@
+//! `hrc-guard run <appliance.toml>`: the daemon. Starts every thread of the appliance, then waits
+//! for SIGTERM/SIGINT, on which the outputs go to STOP before the process ends.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+
+use crate::appliance::outputs::Outputs;
+use crate::appliance::pipeline::Pipeline;
+use crate::appliance::shared::Shared;
+use crate::appliance::stage::{Absent, Pose2dStage, Recorded};
+use crate::appliance::{ApplianceConfig, capture, metrics, notify::Notifier};
+use crate::fusion::{FusionConfig, ParticleFilter};
+use crate::safety::{Engine, MAX_CAMERAS, SafetyConfig};
+
+/// Options of `run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The appliance config (capture, 2D stage, outputs, supervisor; it names the safety config).
+    #[arg(default_value = "/etc/hrc-guard/appliance.toml")]
+    pub config: PathBuf,
+}
+
+static TERMINATE: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    TERMINATE.store(true, Ordering::Relaxed);
+}
+
+fn install_signal_handlers() {
+    for sig in [libc::SIGTERM, libc::SIGINT] {
+        // SAFETY: the handler only stores to a static atomic, which is async-signal-safe.
+        unsafe { libc::signal(sig, on_signal as *const () as libc::sighandler_t) };
+    }
+}
+
+/// Runs the daemon.
+pub fn run(a: RunArgs) -> Result<()> {
+    let cfg = ApplianceConfig::load(&a.config)?;
+    let safety = SafetyConfig::load(&cfg.safety).with_context(|| format!("{}: safety config", cfg.safety.display()))?;
+    let cams: Vec<(String, String)> =
+        safety.cameras.camera.iter().map(|c| (c.name.clone(), c.device.clone())).collect();
+    if cams.is_empty() || cams.len() > MAX_CAMERAS {
+        bail!("{}: {} cameras configured, need 1..={MAX_CAMERAS}", cfg.safety.display(), cams.len());
+    }
+    let names: Vec<String> = cams.iter().map(|c| c.0.clone()).collect();
+    let rig = match &cfg.pose2d.calibration {
+        Some(p) => Some(calibration::RigSource::Pose2Sim(p.clone()).load().with_context(|| format!("{}: calibration", p.display()))?),
+        None => None,
+    };
+    let stage: Box<dyn Pose2dStage> = match cfg.pose2d.stage.as_str() {
+        "recorded" => {
+            let dir = cfg.pose2d.detections.as_ref().context("pose2d.detections")?;
+            tracing::warn!(
+                "2D stage: RECORDED detections from {} replayed onto the live frames (not inference on the images: commissioning and tests only)",
+                dir.display()
+            );
+            Box::new(Recorded::load(dir, rig.as_ref().context("pose2d.calibration")?, &names)?)
+        }
+        _ => {
+            tracing::warn!("2D stage: absent (no pose model installed): the engine holds STOP (model_missing)");
+            Box::new(Absent)
+        }
+    };
+    let fusion = match &rig {
+        Some(rig) => {
+            let mut idx = [0usize; MAX_CAMERAS];
+            for (i, n) in names.iter().enumerate() {
+                idx[i] = rig.index_of_loose(n).with_context(|| format!("camera {n}: not in the calibration"))?;
+            }
+            Some((ParticleFilter::new(rig, FusionConfig::default()), idx))
+        }
+        None => None,
+    };
+
+    // Outputs first: they start in STOP, before any camera is opened.
+    let gpio = match &cfg.outputs.gpio {
+        Some(g) => {
+            let mode = if g.mode == "dynamic" {
+                hal::gpio::StopLineMode::Dynamic { hz: g.dynamic_hz.unwrap_or(10.0) }
+            } else {
+                hal::gpio::StopLineMode::Level
+            };
+            Some(hal::gpio::GpioOutput::open(hal::gpio::GpioConfig {
+                chip: g.chip.clone(),
+                stop_line: g.stop_line,
+                warn_line: g.warn_line,
+                mode,
+            })?)
+        }
+        None => None,
+    };
+    let can = match &cfg.outputs.can {
+        Some(c) => Some(hal::can::CanOutput::open(&c.iface, c.base_id)?),
+        None => None,
+    };
+    let cycle_ns = u64::from(cfg.outputs.cycle_ms) * 1_000_000;
+    let tick_ns = match cfg.outputs.gpio.as_ref().filter(|g| g.mode == "dynamic") {
+        Some(g) => cycle_ns.min((0.25e9 / g.dynamic_hz.unwrap_or(10.0)) as u64),
+        None => cycle_ns,
+    };
+    let outputs = Outputs {
+        gpio,
+        can,
+        cycle_ns,
+        tick_ns,
+        pipeline_deadline_ns: (cfg.supervisor.pipeline_deadline_ms * 1e6) as u64,
+        capture_deadline_ns: (cfg.supervisor.capture_deadline_ms * 1e6) as u64,
+    };
+
+    install_signal_handlers();
+    let start_ns = hal::clock::kernel_monotonic_ns();
+    let shared = Arc::new(Shared::new(&cams, cfg.capture.width, cfg.capture.height));
+    let notifier = Notifier::from_env();
+    let out_thread = {
+        let shared = Arc::clone(&shared);
+        std::thread::Builder::new().name("outputs".into()).spawn(move || outputs.run(shared, notifier))?
+    };
+    let format = hal::v4l2::PixelFormat::from_name(&cfg.capture.format).context("capture.format")?;
+    let (tx, rx) = std::sync::mpsc::sync_channel(64);
+    for (i, (name, device)) in cams.iter().enumerate() {
+        let cc = hal::v4l2::CameraConfig {
+            path: device.into(),
+            width: cfg.capture.width,
+            height: cfg.capture.height,
+            fps: cfg.capture.fps,
+            format,
+            timeout_ms: (safety.faults.camera_stale_ms as u32).max(50),
+        };
+        let (shared, tx) = (Arc::clone(&shared), tx.clone());
+        std::thread::Builder::new().name(format!("capture-{name}")).spawn(move || capture::run(i, cc, shared, tx))?;
+    }
+    drop(tx);
+    let pipeline = Pipeline {
+        shared: Arc::clone(&shared),
+        rx,
+        stage,
+        fusion,
+        engine: Engine::new(safety),
+        fps: cfg.capture.fps,
+        tolerance_ns: (cfg.capture.frame_set_tolerance_ms * 1e6) as u64,
+        frozen_after_frames: cfg.capture.frozen_after_frames,
+        pose2d_budget_us: (cfg.supervisor.pose2d_budget_ms * 1e3) as u64,
+        fusion_budget_us: (cfg.supervisor.fusion_budget_ms * 1e3) as u64,
+    };
+    std::thread::Builder::new().name("pipeline".into()).spawn(move || pipeline.run())?;
+    if let Some(addr) = &cfg.metrics_addr {
+        let listener = std::net::TcpListener::bind(addr).with_context(|| format!("metrics on {addr}"))?;
+        let shared = Arc::clone(&shared);
+        std::thread::Builder::new().name("metrics".into()).spawn(move || metrics::serve(listener, shared, start_ns))?;
+    }
+    tracing::info!(cameras = cams.len(), "hrc-guard running");
+    while !TERMINATE.load(Ordering::Relaxed) && !out_thread.is_finished() {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    shared.shutdown.store(true, Ordering::Relaxed);
+    let _ = out_thread.join();
+    tracing::info!("stopped: outputs left in STOP");
+    Ok(())
+}
