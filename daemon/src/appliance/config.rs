@@ -1,6 +1,7 @@
 //! The appliance's own configuration (`/etc/hrc-guard/appliance.toml`): capture settings, the 2D
-//! stage, outputs, supervisor deadlines, metrics. Cameras (names and stable device paths) and
-//! everything the safety decision depends on stay in the safety config it points to.
+//! stage, supervisor deadlines, metrics. Cameras (names and stable device paths), the outputs'
+//! wiring (`[outputs]`: GPIO chip and lines, CAN interface, id and period) and everything the
+//! safety decision depends on stay in the safety config it points to, so each fact has one home.
 
 use std::path::{Path, PathBuf};
 
@@ -16,8 +17,6 @@ pub struct ApplianceConfig {
     pub capture: CaptureConfig,
     /// The 2D stage.
     pub pose2d: Pose2dConfig,
-    /// Outputs.
-    pub outputs: OutputsConfig,
     /// Supervisor deadlines.
     #[serde(default)]
     pub supervisor: SupervisorConfig,
@@ -59,44 +58,6 @@ pub struct Pose2dConfig {
     pub detections: Option<PathBuf>,
     /// The rig calibration (Pose2Sim TOML), needed by fusion.
     pub calibration: Option<PathBuf>,
-}
-
-/// `[outputs]`.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct OutputsConfig {
-    /// Output cycle (CAN message period, supervisor check), ms.
-    pub cycle_ms: u32,
-    /// GPIO, if wired.
-    pub gpio: Option<GpioSection>,
-    /// CAN, if wired.
-    pub can: Option<CanSection>,
-}
-
-/// `[outputs.gpio]`.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GpioSection {
-    /// Chip device (`/dev/gpiochipN`, or a udev symlink).
-    pub chip: PathBuf,
-    /// STOP line offset.
-    pub stop_line: u32,
-    /// WARN line offset.
-    pub warn_line: Option<u32>,
-    /// "level" or "dynamic".
-    pub mode: String,
-    /// Square-wave rate in dynamic mode, Hz.
-    pub dynamic_hz: Option<f64>,
-}
-
-/// `[outputs.can]`.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CanSection {
-    /// Interface, e.g. "can0".
-    pub iface: String,
-    /// Identifier of the normal frame (the inverted copy is +1).
-    pub base_id: u16,
 }
 
 /// `[supervisor]`.
@@ -170,30 +131,6 @@ impl ApplianceConfig {
                 }
             }
             s => return Err(format!("pose2d.stage = \"{s}\": expected \"absent\" or \"recorded\"")),
-        }
-        if !(5..=1000).contains(&self.outputs.cycle_ms) {
-            return Err(format!("outputs.cycle_ms = {}: must be 5..=1000", self.outputs.cycle_ms));
-        }
-        if self.outputs.gpio.is_none() && self.outputs.can.is_none() {
-            return Err("outputs: neither [outputs.gpio] nor [outputs.can]: the box would have no stop output".into());
-        }
-        if let Some(g) = &self.outputs.gpio {
-            match (g.mode.as_str(), g.dynamic_hz) {
-                ("level", _) => {}
-                ("dynamic", Some(hz)) if hz > 0.0 && hz * 2.0 <= 1000.0 / f64::from(self.outputs.cycle_ms) + 1e-9 => {}
-                ("dynamic", hz) => {
-                    return Err(format!(
-                        "outputs.gpio.dynamic_hz = {hz:?}: needs a value > 0 and at most half the output rate ({} Hz)",
-                        500.0 / f64::from(self.outputs.cycle_ms)
-                    ));
-                }
-                (m, _) => return Err(format!("outputs.gpio.mode = \"{m}\": expected \"level\" or \"dynamic\"")),
-            }
-        }
-        if let Some(c) = &self.outputs.can
-            && c.base_id >= 0x7FF
-        {
-            return Err(format!("outputs.can.base_id = 0x{:X}: it and +1 must be 11-bit ids", c.base_id));
         }
         let s = &self.supervisor;
         for (k, v) in [

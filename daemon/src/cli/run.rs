@@ -15,7 +15,11 @@ use crate::appliance::shared::Shared;
 use crate::appliance::stage::{Absent, Pose2dStage, Recorded};
 use crate::appliance::{ApplianceConfig, capture, metrics, notify::Notifier};
 use crate::fusion::{FusionConfig, ParticleFilter};
+use crate::safety::config::GpioMode;
 use crate::safety::{Engine, MAX_CAMERAS, SafetyConfig};
+
+/// Square-wave rate of a toggling stop line when the config gives none, Hz.
+pub const DEFAULT_TOGGLE_HZ: f64 = 10.0;
 
 /// Options of `run`.
 #[derive(Debug, Args)]
@@ -78,29 +82,34 @@ pub fn run(a: RunArgs) -> Result<()> {
     };
 
     // Outputs first: they start in STOP, before any camera is opened.
-    let gpio = match &cfg.outputs.gpio {
+    let gpio = match &safety.outputs.gpio {
         Some(g) => {
-            let mode = if g.mode == "dynamic" {
-                hal::gpio::StopLineMode::Dynamic { hz: g.dynamic_hz.unwrap_or(10.0) }
-            } else {
-                hal::gpio::StopLineMode::Level
+            let mode = match g.mode {
+                GpioMode::Toggle => hal::gpio::StopLineMode::Dynamic { hz: g.toggle_hz.unwrap_or(DEFAULT_TOGGLE_HZ) },
+                GpioMode::Level => hal::gpio::StopLineMode::Level,
             };
             Some(hal::gpio::GpioOutput::open(hal::gpio::GpioConfig {
-                chip: g.chip.clone(),
-                stop_line: g.stop_line,
+                chip: g.chip.clone().into(),
+                stop_line: g.line,
                 warn_line: g.warn_line,
                 mode,
             })?)
         }
         None => None,
     };
-    let can = match &cfg.outputs.can {
-        Some(c) => Some(hal::can::CanOutput::open(&c.iface, c.base_id)?),
+    let can = match &safety.outputs.can {
+        Some(c) => {
+            if c.extended || c.id >= 0x7FF {
+                bail!("outputs.can.id {:#x}: the safety message and its inverted copy (id + 1) use 11-bit ids", c.id);
+            }
+            Some(hal::can::CanOutput::open(&c.interface, c.id as u16)?)
+        }
         None => None,
     };
-    let cycle_ns = u64::from(cfg.outputs.cycle_ms) * 1_000_000;
-    let tick_ns = match cfg.outputs.gpio.as_ref().filter(|g| g.mode == "dynamic") {
-        Some(g) => cycle_ns.min((0.25e9 / g.dynamic_hz.unwrap_or(10.0)) as u64),
+    let cycle_ns = u64::from(safety.outputs.can.as_ref().map_or(20, |c| c.period_ms)) * 1_000_000;
+    let tick_ns = match safety.outputs.gpio.as_ref().filter(|g| g.mode == GpioMode::Toggle) {
+        // Four looks per half wave keep the square wave's edges within a quarter period.
+        Some(g) => cycle_ns.min((0.125e9 / g.toggle_hz.unwrap_or(DEFAULT_TOGGLE_HZ)) as u64),
         None => cycle_ns,
     };
     let outputs = Outputs {

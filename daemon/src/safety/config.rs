@@ -269,6 +269,12 @@ pub struct GpioOutput {
     pub line: u32,
     /// Level or toggling.
     pub mode: GpioMode,
+    /// Square-wave rate of `mode = "toggle"`, Hz (default 10).
+    #[serde(default)]
+    pub toggle_hz: Option<f64>,
+    /// A second line, high only in RUN (a WARN / slow-down signal), if wired.
+    #[serde(default)]
+    pub warn_line: Option<u32>,
 }
 
 /// `[outputs.can]`.
@@ -638,6 +644,16 @@ fn validate_outputs(c: &Checker<'_>, o: OutputsConfig) -> Result<OutputsConfig, 
         && !g.chip.strip_prefix("/dev/gpiochip").is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
     {
         return Err(c.err("outputs.gpio.chip", format!("`{}`: expected /dev/gpiochipN", g.chip)));
+    }
+    if let Some(g) = &o.gpio {
+        if let Some(hz) = g.toggle_hz
+            && !(hz.is_finite() && hz > 0.0 && hz <= 100.0)
+        {
+            return Err(c.err("outputs.gpio.toggle_hz", format!("must lie in (0, 100], got {hz}")));
+        }
+        if g.warn_line == Some(g.line) {
+            return Err(c.err("outputs.gpio.warn_line", "is the same line as outputs.gpio.line"));
+        }
     }
     if let Some(can) = &o.can {
         if can.interface.is_empty() || can.interface.len() > 15 {

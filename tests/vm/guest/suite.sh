@@ -1,7 +1,133 @@
 #!/bin/sh
-# Smoke suite (runs inside the guest).
-v4l2-ctl --list-devices && echo "PASS v4l2-ctl" || echo "FAIL v4l2-ctl"
-ls /sys/devices/platform/ | grep gpio; ls /sys/devices/platform/gpio-sim.0/ 2>&1
-candump -h 2>&1 | head -2
-ip link show vcan0 && echo "PASS vcan" || echo "FAIL vcan"
-./hrc-guard --help | head -3 && echo "PASS daemon-runs" || echo "FAIL daemon-runs"
+# The virtual-hardware suite, run inside the guest by tests/vm/run. Prints one line per check:
+# "PASS name detail" / "FAIL name detail", and "MEASURE key value unit" for the figures.
+cd /mnt
+export LD_LIBRARY_PATH=/mnt/lib
+D=./hrc-guard
+SIM=/sys/devices/platform/gpio-sim.0/gpiochip0
+STOP_V=$SIM/sim_gpio0/value
+WARN_V=$SIM/sim_gpio1/value
+FPS=15
+LOG=/tmp/daemon.log
+pass() { echo "PASS $*"; }
+fail() { echo "FAIL $*"; }
+check() { name=$1; shift; if "$@"; then pass "$name"; else fail "$name"; fi; }
+json_num() { sed -n "s/.*\"$2\":\([0-9.]*\).*/\1/p" "$1"; }
+metric() { wget -qO- http://127.0.0.1:9187/metrics 2>/dev/null | grep "^$1" | awk '{print $2}'; }
+within() { awk -v v="$1" -v lo="$2" -v hi="$3" 'BEGIN{exit !(v!="" && v>=lo && v<=hi)}'; }
+start_daemon() {
+  $D run "${1:-appliance.toml}" >>$LOG 2>&1 &
+  PID=$!
+  i=0; while [ $i -lt 600 ]; do [ "$(cat $STOP_V)" = 1 ] && return 0; sleep 0.1; i=$((i+1)); done
+  return 1
+}
+stop_daemon() { kill "$PID" 2>/dev/null; wait "$PID" 2>/dev/null; }
+reload_vivid() {
+  rmmod vivid && insmod /lib/modules/vivid.ko n_devs=4 node_types=0x1,0x1,0x1,0x1 num_inputs=1,1,1,1 \
+    input_types=0,0,0,0 allocators=0,0,0,0 || return 1
+  rm -f /dev/v4l/by-path/*; i=0
+  for v in /dev/video*; do ln -s $v /dev/v4l/by-path/platform-vivid.$i-video-index0; i=$((i+1)); done
+}
+
+echo "INFO kernel $(uname -r), $(ls /dev/v4l/by-path | wc -l) cameras, chip $(cat $SIM/label 2>/dev/null)"
+
+# 1. The cameras themselves, through the real peer tool, at the rate the daemon will ask for.
+for d in /dev/v4l/by-path/*; do
+  n=$(basename $d)
+  v4l2-ctl -d $d --set-fmt-video=width=320,height=180,pixelformat=YUYV --set-parm=$FPS \
+    --stream-mmap=4 --stream-count=45 >/tmp/v4l.out 2>&1
+  f=$(tr '\r' '\n' </tmp/v4l.out | sed -n 's/.* \([0-9.]*\) fps.*/\1/p' | tail -1)
+  echo "MEASURE v4l2ctl_fps_$n $f fps"
+  if within "$f" 13.5 16.5; then pass "v4l2-ctl-rate-$n $f fps"; else fail "v4l2-ctl-rate-$n got '$f' fps, want $FPS"; fi
+done
+
+# 2. The daemon, level mode: RUN reached, four cameras at the set rate, CAN stream valid, GPIO levels.
+if start_daemon; then pass "daemon-reaches-run"; else fail "daemon-reaches-run"; tail -20 $LOG; fi
+f1=/tmp/m1; f2=/tmp/m2
+wget -qO- http://127.0.0.1:9187/metrics > $f1; sleep 6; wget -qO- http://127.0.0.1:9187/metrics > $f2
+for c in cam01 cam02 cam03 cam04; do
+  a=$(grep "^hrc_camera_frames_total{camera=\"$c\"}" $f1 | awk '{print $2}')
+  b=$(grep "^hrc_camera_frames_total{camera=\"$c\"}" $f2 | awk '{print $2}')
+  fps=$(awk -v a="$a" -v b="$b" 'BEGIN{printf "%.2f", (b-a)/6}')
+  echo "MEASURE daemon_fps_$c $fps fps"
+  if within "$fps" 13.5 16.5; then pass "daemon-capture-rate-$c $fps fps"; else fail "daemon-capture-rate-$c $fps fps, want $FPS"; fi
+done
+sets=$(awk -v a="$(grep '^hrc_frame_sets_total' $f1 | awk '{print $2}')" -v b="$(grep '^hrc_frame_sets_total' $f2 | awk '{print $2}')" 'BEGIN{printf "%.2f", (b-a)/6}')
+echo "MEASURE frame_sets_per_s $sets sets/s"
+skew=$(grep '^hrc_frame_set_skew_seconds' $f2 | awk '{print $2*1000}')
+echo "MEASURE frame_set_skew_ms $skew ms"
+for s in pose2d fusion engine; do echo "MEASURE stage_${s}_ms $(grep "^hrc_stage_seconds{stage=\"$s\"}" $f2 | awk '{print $2*1000}') ms"; done
+lat=$(grep '^hrc_frame_to_output_seconds' $f2 | awk '{print $2*1000}')
+echo "MEASURE frame_to_output_ms $lat ms"
+check "frame-to-output-latency-reported $lat ms" within "$lat" 0.01 1000
+check "gpio-stop-line-high-in-run" [ "$(cat $STOP_V)" = 1 ]
+check "gpio-warn-line-high-in-run" [ "$(cat $WARN_V)" = 1 ]
+candump -L -T 3000 vcan0 > /tmp/candump.log 2>/dev/null &
+CD=$!; sleep 2.2; kill $CD 2>/dev/null; wait $CD 2>/dev/null
+n0=$(grep -c ' vcan0 1A0#' /tmp/candump.log); n1=$(grep -c ' vcan0 1A1#' /tmp/candump.log)
+echo "MEASURE candump_frames_1A0_in_2s $n0 frames"
+check "candump-sees-both-ids-at-cycle $n0/$n1 in 2.2 s" sh -c "[ $n0 -ge 80 ] && [ $n1 -ge 80 ] && [ $((n0 - n1)) -le 2 ] && [ $((n1 - n0)) -le 2 ]"
+$D can-monitor vcan0 --duration-s 3 --json > /tmp/mon.json 2>/dev/null
+echo "INFO can-monitor $(cat /tmp/mon.json)"
+acc=$(json_num /tmp/mon.json accepted); gap=$(json_num /tmp/mon.json max_gap_ms)
+echo "MEASURE can_max_gap_ms $gap ms"
+check "can-monitor-stream-valid $acc pairs" sh -c "[ '$acc' -ge 120 ] && grep -q '\"errors\":{}' /tmp/mon.json && grep -q '\"timeouts\":0' /tmp/mon.json && grep -q '\"last_state\":\"run\"' /tmp/mon.json"
+
+# 3. SIGKILL: the kernel releases the lines (pull-down: STOP); the CAN receiver times out.
+$D measure-reaction --fault "kill -9 $PID" --gpio-value $STOP_V --can vcan0 --json > /tmp/r.json 2>/dev/null
+echo "INFO sigkill $(cat /tmp/r.json)"
+g=$(json_num /tmp/r.json gpio_ms); c=$(json_num /tmp/r.json can_ms)
+echo "MEASURE reaction_sigkill_gpio_ms $g ms"; echo "MEASURE reaction_sigkill_can_ms $c ms"
+check "sigkill-gpio-stop-within-50ms $g" within "$g" 0 50
+check "sigkill-can-timeout-within-150ms $c" within "$c" 0 150
+wait $PID 2>/dev/null
+
+# 4. CAN interface down: a write error is an output fault, GPIO drops.
+start_daemon || fail "daemon-restart-1"
+$D measure-reaction --fault "ip link set vcan0 down" --gpio-value $STOP_V --json > /tmp/r.json 2>/dev/null
+g=$(json_num /tmp/r.json gpio_ms); echo "MEASURE reaction_can_down_gpio_ms $g ms"
+check "can-down-gpio-stop-within-60ms $g" within "$g" 0 60
+ip link set vcan0 up
+sleep 0.3
+check "can-down-stays-stopped-after-link-up" [ "$(cat $STOP_V)" = 0 ]
+stop_daemon
+check "sigterm-leaves-stop" [ "$(cat $STOP_V)" = 0 ]
+
+# 5. Dynamic (toggle) mode: the square wave at the set rate, and a hung process stops it.
+sed 's/^mode = "level"/mode = "toggle"\ntoggle_hz = 10.0/' safety.toml > /tmp/safety-toggle.toml
+sed 's#^safety = .*#safety = "/tmp/safety-toggle.toml"#' appliance.toml > /tmp/appliance-toggle.toml
+sed -i 's#= "pose2sim-demo#= "/mnt/pose2sim-demo#' /tmp/appliance-toggle.toml
+if start_daemon /tmp/appliance-toggle.toml; then pass "daemon-toggle-starts"; else fail "daemon-toggle-starts"; tail -5 $LOG; fi
+sleep 1
+edges=$(awk -v f=$STOP_V 'BEGIN{
+  last=-1; e=0; cmd="cat /proc/uptime"; cmd | getline u; close(cmd); split(u,a," "); t0=a[1];
+  while (1) { getline v < f; close(f); if (last!=-1 && v!=last) e++; last=v;
+    cmd | getline u; close(cmd); split(u,a," "); if (a[1]-t0 >= 2.0) break }
+  print e }')
+hz=$(awk -v e="$edges" 'BEGIN{printf "%.2f", e/2/2.0}')
+echo "MEASURE toggle_wave_hz $hz Hz"
+check "toggle-wave-at-10hz $hz Hz" within "$hz" 8.5 11.5
+$D measure-reaction --fault "kill -STOP $PID" --gpio-value $STOP_V --dynamic --hold-ms 250 --can vcan0 --json > /tmp/r.json 2>/dev/null
+echo "INFO hang $(cat /tmp/r.json)"
+g=$(json_num /tmp/r.json gpio_ms); c=$(json_num /tmp/r.json can_ms)
+echo "MEASURE reaction_hang_wave_stops_ms $g ms"; echo "MEASURE reaction_hang_can_ms $c ms"
+check "hang-wave-stops-within-100ms $g" within "$g" 0 100
+check "hang-can-timeout-within-150ms $c" within "$c" 0 150
+kill -9 $PID; kill -CONT $PID 2>/dev/null; wait $PID 2>/dev/null
+
+# 6. A camera unplugged (vivid's Disconnect control): camera_stale -> STOP; the replug is seen.
+start_daemon || fail "daemon-restart-2"
+$D measure-reaction --fault "v4l2-ctl -d /dev/v4l/by-path/platform-vivid.0-video-index0 -c disconnect=1" \
+  --gpio-value $STOP_V --can vcan0 --json > /tmp/r.json 2>/dev/null
+echo "INFO unplug $(cat /tmp/r.json)"
+g=$(json_num /tmp/r.json gpio_ms); c=$(json_num /tmp/r.json can_ms)
+echo "MEASURE reaction_camera_unplug_gpio_ms $g ms"; echo "MEASURE reaction_camera_unplug_can_ms $c ms"
+check "camera-unplug-gpio-stop-within-400ms $g" within "$g" 0 400
+check "camera-unplug-can-stop-within-400ms $c" within "$c" 0 400
+check "camera-unplug-can-says-camera-fault" sh -c "$D can-monitor vcan0 --duration-s 0.5 --json 2>/dev/null | grep -q '\"last_reason\":\"camera_fault\"'"
+reload_vivid || fail "vivid-reload"
+i=0; o=0; while [ $i -lt 40 ]; do o=$(metric 'hrc_camera_opens_total{camera="cam01"}'); [ "$o" = 2 ] && break; sleep 0.25; i=$((i+1)); done
+check "camera-replug-reopened opens=$o" [ "$o" = 2 ]
+check "replug-stays-stopped-until-reset" [ "$(cat $STOP_V)" = 0 ]
+stop_daemon
+echo "INFO daemon log tail:"; tail -5 $LOG | sed 's/^/INFO   /'
