@@ -112,9 +112,11 @@ impl GpioOutput {
         let chip = gpiod::Chip::new(&cfg.chip).map_err(|source| GpioError::Open { path: cfg.chip.clone(), source })?;
         let offsets: Vec<u32> = std::iter::once(cfg.stop_line).chain(cfg.warn_line).collect();
         let opts = gpiod::Options::output(offsets.clone()).values(vec![false; offsets.len()]).consumer("hrc-guard");
-        let lines = chip
-            .request_lines(opts)
-            .map_err(|source| GpioError::Request { path: cfg.chip.clone(), lines: offsets, source })?;
+        let lines = chip.request_lines(opts).map_err(|source| GpioError::Request {
+            path: cfg.chip.clone(),
+            lines: offsets,
+            source,
+        })?;
         Ok(GpioOutput { cfg, lines, phase_high: false, last_toggle_ns: 0, values: [false; 2] })
     }
 
@@ -144,11 +146,8 @@ impl GpioOutput {
         if new == self.values {
             return Ok(());
         }
-        let written = if self.cfg.warn_line.is_some() {
-            self.lines.set_values(new)
-        } else {
-            self.lines.set_values([new[0]])
-        };
+        let written =
+            if self.cfg.warn_line.is_some() { self.lines.set_values(new) } else { self.lines.set_values([new[0]]) };
         written.map_err(|source| GpioError::Write { path: self.cfg.chip.clone(), source })?;
         self.values = new;
         Ok(())

@@ -163,9 +163,8 @@ impl Camera {
                 got: format!("{}x{} {}", got.width, got.height, got.fourcc),
             });
         }
-        let params = device
-            .set_params(&v4l::video::capture::Parameters::with_fps(cfg.fps))
-            .map_err(setup("VIDIOC_S_PARM"))?;
+        let params =
+            device.set_params(&v4l::video::capture::Parameters::with_fps(cfg.fps)).map_err(setup("VIDIOC_S_PARM"))?;
         let interval = (params.interval.numerator, params.interval.denominator);
         if interval.0 == 0 || (f64::from(interval.1) / f64::from(interval.0) - f64::from(cfg.fps)).abs() > 0.5 {
             return Err(CaptureError::Refused {
@@ -174,7 +173,8 @@ impl Camera {
                 got: format!("frame interval {}/{} s", interval.0, interval.1),
             });
         }
-        let mut stream = MmapStream::with_buffers(&device, Type::VideoCapture, BUFFERS).map_err(setup("VIDIOC_REQBUFS"))?;
+        let mut stream =
+            MmapStream::with_buffers(&device, Type::VideoCapture, BUFFERS).map_err(setup("VIDIOC_REQBUFS"))?;
         stream.set_timeout(Duration::from_millis(u64::from(cfg.timeout_ms)));
         Ok(Camera { cfg, stream, _device: device, last_checksum: 0, frozen_frames: 0, interval })
     }

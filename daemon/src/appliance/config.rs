@@ -76,7 +76,12 @@ pub struct SupervisorConfig {
 
 impl Default for SupervisorConfig {
     fn default() -> Self {
-        SupervisorConfig { pipeline_deadline_ms: 150.0, capture_deadline_ms: 500.0, pose2d_budget_ms: 80.0, fusion_budget_ms: 20.0 }
+        SupervisorConfig {
+            pipeline_deadline_ms: 150.0,
+            capture_deadline_ms: 500.0,
+            pose2d_budget_ms: 80.0,
+            fusion_budget_ms: 20.0,
+        }
     }
 }
 

@@ -65,8 +65,7 @@ impl Assembler {
     /// The next set, if a newer one than the last returned exists and it has at least `min_count`
     /// cameras.
     pub fn assemble(&mut self, min_count: usize) -> Option<FrameSet> {
-        let reference_ns =
-            self.history[..self.cameras].iter().filter_map(|h| h[0].map(|m| m.timestamp_ns)).min()?;
+        let reference_ns = self.history[..self.cameras].iter().filter_map(|h| h[0].map(|m| m.timestamp_ns)).min()?;
         if self.last_reference_ns.is_some_and(|l| reference_ns <= l) {
             return None;
         }

@@ -18,11 +18,27 @@ pub fn render(shared: &Shared, start_ns: u64) -> String {
     let out = shared.output.load();
     let _ = writeln!(s, "# TYPE hrc_output_state gauge\nhrc_output_state {}", out.state as u8);
     let _ = writeln!(s, "# TYPE hrc_output_reason gauge\nhrc_output_reason {}", out.reason as u8);
-    let _ = writeln!(s, "# TYPE hrc_output_changes_total counter\nhrc_output_changes_total {}", shared.output_changes.load(Relaxed));
-    let _ = writeln!(s, "# TYPE hrc_output_errors_total counter\nhrc_output_errors_total {}", shared.output_errors.load(Relaxed));
-    let _ = writeln!(s, "# TYPE hrc_supervisor_faults_total counter\nhrc_supervisor_faults_total {}", shared.supervisor_faults.load(Relaxed));
+    let _ = writeln!(
+        s,
+        "# TYPE hrc_output_changes_total counter\nhrc_output_changes_total {}",
+        shared.output_changes.load(Relaxed)
+    );
+    let _ = writeln!(
+        s,
+        "# TYPE hrc_output_errors_total counter\nhrc_output_errors_total {}",
+        shared.output_errors.load(Relaxed)
+    );
+    let _ = writeln!(
+        s,
+        "# TYPE hrc_supervisor_faults_total counter\nhrc_supervisor_faults_total {}",
+        shared.supervisor_faults.load(Relaxed)
+    );
     let _ = writeln!(s, "# TYPE hrc_frame_sets_total counter\nhrc_frame_sets_total {}", shared.sets.load(Relaxed));
-    let _ = writeln!(s, "# TYPE hrc_frame_set_skew_seconds gauge\nhrc_frame_set_skew_seconds {}", shared.last_skew_us.load(Relaxed) as f64 * 1e-6);
+    let _ = writeln!(
+        s,
+        "# TYPE hrc_frame_set_skew_seconds gauge\nhrc_frame_set_skew_seconds {}",
+        shared.last_skew_us.load(Relaxed) as f64 * 1e-6
+    );
     let _ = writeln!(s, "# TYPE hrc_stage_seconds gauge");
     for (stage, v) in [("pose2d", &shared.pose2d_us), ("fusion", &shared.fusion_us), ("engine", &shared.engine_us)] {
         let _ = writeln!(s, "hrc_stage_seconds{{stage=\"{stage}\"}} {}", v.load(Relaxed) as f64 * 1e-6);

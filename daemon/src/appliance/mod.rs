@@ -18,6 +18,7 @@ pub mod metrics;
 pub mod notify;
 pub mod outputs;
 pub mod pipeline;
+pub mod realtime;
 pub mod shared;
 pub mod stage;
 pub mod wire;

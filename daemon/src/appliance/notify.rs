@@ -15,7 +15,8 @@ pub struct Notifier {
 impl Notifier {
     /// From the environment systemd sets.
     pub fn from_env() -> Notifier {
-        let watchdog = std::env::var("WATCHDOG_USEC").ok().and_then(|v| v.parse::<u64>().ok()).map(Duration::from_micros);
+        let watchdog =
+            std::env::var("WATCHDOG_USEC").ok().and_then(|v| v.parse::<u64>().ok()).map(Duration::from_micros);
         let target = std::env::var_os("NOTIFY_SOCKET").and_then(|path| {
             let bytes = std::os::unix::ffi::OsStrExt::as_bytes(path.as_os_str());
             let addr = if let Some(name) = bytes.strip_prefix(b"@") {

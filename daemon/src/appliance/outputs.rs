@@ -81,6 +81,7 @@ impl Outputs {
     /// Runs until shutdown; the last thing it does is drive STOP.
     pub fn run(mut self, shared: Arc<Shared>, notifier: Notifier) {
         let _abort = AbortOnPanic;
+        super::realtime::raise("outputs", 60);
         let mut last_sent: Option<SafetyMessage> = None;
         let mut next_can_ns = 0;
         let mut output_fault: Option<String> = None;

@@ -70,6 +70,9 @@ impl Pipeline {
         let (mut pose2d_over, mut fusion_over) = (false, false);
         let mut latency_ms = 0.0;
         let mut last_decision = Instant::now();
+        let mut last_state = crate::safety::State::Stop;
+        let mut last_cause: Option<&'static str> = None;
+        super::realtime::raise("pipeline", 40);
         let stale_ns = (self.engine.config().faults.camera_stale_ms * 1e6) as u64;
         while !shared.shutdown.load(Relaxed) {
             match self.rx.recv_timeout(period) {
@@ -93,8 +96,11 @@ impl Pipeline {
                 let pose2d_us = us(t0);
                 let t1 = Instant::now();
                 if let Some((pf, rig_idx)) = &mut self.fusion {
-                    for (c, m) in set.members.iter().enumerate().take(n) {
-                        if let Some(m) = m {
+                    // Oldest first: the filter cannot go back in time.
+                    let mut order: [usize; MAX_CAMERAS] = std::array::from_fn(|i| i);
+                    order[..n].sort_unstable_by_key(|&c| set.members[c].map_or(u64::MAX, |m| m.timestamp_ns));
+                    for &c in &order[..n] {
+                        if let Some(m) = set.members[c] {
                             pf.update(rig_idx[c], m.timestamp_ns, &poses[c]);
                         }
                     }
@@ -144,6 +150,13 @@ impl Pipeline {
             };
             let d = self.engine.decide(&input);
             shared.engine_us.store(us(t2), Relaxed);
+            if d.state != last_state || d.cause.map(|c| c.kind()) != last_cause {
+                // Transitions only (rare): the text allocates, the steady state does not.
+                let why = d.cause.map(|c| c.describe(self.engine.config())).unwrap_or_default();
+                tracing::info!(state = d.state.name(), "decision: {why}");
+                last_state = d.state;
+                last_cause = d.cause.map(|c| c.kind());
+            }
             shared.decision.store(&wire::message(&d, None));
             if !new_set {
                 // No set: the decision reflects the cameras' state now.

@@ -60,7 +60,8 @@ pub struct Recorded {
 impl Recorded {
     /// Loads OpenPose folders from `dir` and maps them to the appliance cameras by name.
     pub fn load(dir: &Path, rig: &calibration::rig::Rig, camera_names: &[String]) -> Result<Recorded> {
-        let cams = openpose::read_cameras(dir, None).with_context(|| format!("{}: recorded detections", dir.display()))?;
+        let cams =
+            openpose::read_cameras(dir, None).with_context(|| format!("{}: recorded detections", dir.display()))?;
         let rec = Recording::align(rig, &cams, dir)?;
         let mut map = [None; MAX_CAMERAS];
         for (c, name) in camera_names.iter().enumerate() {

@@ -100,7 +100,8 @@ pub fn run(a: MeasureArgs) -> Result<()> {
         }
     }
     let t0 = kernel_monotonic_ns();
-    let mut child = std::process::Command::new("sh").arg("-c").arg(&a.fault).spawn().context("running the fault command")?;
+    let mut child =
+        std::process::Command::new("sh").arg("-c").arg(&a.fault).spawn().context("running the fault command")?;
     let (mut gpio_ms, mut can_ms, mut can_how) = (None, None, None);
     let mut low_since: Option<u64> = None;
     loop {

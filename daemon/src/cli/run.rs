@@ -53,7 +53,11 @@ pub fn run(a: RunArgs) -> Result<()> {
     }
     let names: Vec<String> = cams.iter().map(|c| c.0.clone()).collect();
     let rig = match &cfg.pose2d.calibration {
-        Some(p) => Some(calibration::RigSource::Pose2Sim(p.clone()).load().with_context(|| format!("{}: calibration", p.display()))?),
+        Some(p) => Some(
+            calibration::RigSource::Pose2Sim(p.clone())
+                .load()
+                .with_context(|| format!("{}: calibration", p.display()))?,
+        ),
         None => None,
     };
     let stage: Box<dyn Pose2dStage> = match cfg.pose2d.stage.as_str() {

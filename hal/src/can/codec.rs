@@ -347,7 +347,10 @@ impl Receiver {
         let since = self.last_accepted_ns.unwrap_or(start_ns);
         let silent = now_ns.saturating_sub(since);
         if silent > self.timeout_ns {
-            return Err(StreamError::Timeout { silent_ms: silent / 1_000_000, timeout_ms: self.timeout_ns / 1_000_000 });
+            return Err(StreamError::Timeout {
+                silent_ms: silent / 1_000_000,
+                timeout_ms: self.timeout_ns / 1_000_000,
+            });
         }
         Ok(())
     }

@@ -87,9 +87,7 @@ impl CanOutput {
         let inverted = codec::invert(&normal);
         for (id, data) in [(self.base, &normal), (self.copy, &inverted)] {
             let frame = CanFrame::new(id, data).expect("8 bytes fit a classic frame");
-            self.socket
-                .write_frame(&frame)
-                .map_err(|source| CanError::Write { iface: self.iface.clone(), source })?;
+            self.socket.write_frame(&frame).map_err(|source| CanError::Write { iface: self.iface.clone(), source })?;
         }
         Ok(())
     }

@@ -42,7 +42,8 @@ for d in /dev/v4l/by-path/*; do
 done
 
 # 2. The daemon, level mode: RUN reached, four cameras at the set rate, CAN stream valid, GPIO levels.
-if start_daemon; then pass "daemon-reaches-run"; else fail "daemon-reaches-run"; tail -20 $LOG; fi
+if start_daemon; then pass "daemon-reaches-run"; else fail "daemon-reaches-run"; fi
+grep -E "decision|supervisor|ERROR" $LOG | head -12 | sed 's/^/INFO   /' 
 f1=/tmp/m1; f2=/tmp/m2
 wget -qO- http://127.0.0.1:9187/metrics > $f1; sleep 6; wget -qO- http://127.0.0.1:9187/metrics > $f2
 for c in cam01 cam02 cam03 cam04; do
@@ -74,7 +75,7 @@ echo "MEASURE can_max_gap_ms $gap ms"
 check "can-monitor-stream-valid $acc pairs" sh -c "[ '$acc' -ge 120 ] && grep -q '\"errors\":{}' /tmp/mon.json && grep -q '\"timeouts\":0' /tmp/mon.json && grep -q '\"last_state\":\"run\"' /tmp/mon.json"
 
 # 3. SIGKILL: the kernel releases the lines (pull-down: STOP); the CAN receiver times out.
-$D measure-reaction --fault "kill -9 $PID" --gpio-value $STOP_V --can vcan0 --json > /tmp/r.json 2>/dev/null
+timeout 40 $D measure-reaction --ready-timeout-s 15 --fault "kill -9 $PID" --gpio-value $STOP_V --can vcan0 --json > /tmp/r.json 2>/dev/null
 echo "INFO sigkill $(cat /tmp/r.json)"
 g=$(json_num /tmp/r.json gpio_ms); c=$(json_num /tmp/r.json can_ms)
 echo "MEASURE reaction_sigkill_gpio_ms $g ms"; echo "MEASURE reaction_sigkill_can_ms $c ms"
@@ -84,12 +85,12 @@ wait $PID 2>/dev/null
 
 # 4. CAN interface down: a write error is an output fault, GPIO drops.
 start_daemon || fail "daemon-restart-1"
-$D measure-reaction --fault "ip link set vcan0 down" --gpio-value $STOP_V --json > /tmp/r.json 2>/dev/null
+timeout 40 $D measure-reaction --ready-timeout-s 15 --fault "ip link set vcan0 down" --gpio-value $STOP_V --json > /tmp/r.json 2>/dev/null
 g=$(json_num /tmp/r.json gpio_ms); echo "MEASURE reaction_can_down_gpio_ms $g ms"
 check "can-down-gpio-stop-within-60ms $g" within "$g" 0 60
 ip link set vcan0 up
 sleep 0.3
-check "can-down-stays-stopped-after-link-up" [ "$(cat $STOP_V)" = 0 ]
+check "can-down-stays-stopped-after-link-up (output faults latch)" [ "$(cat $STOP_V)" = 0 ]
 stop_daemon
 check "sigterm-leaves-stop" [ "$(cat $STOP_V)" = 0 ]
 
@@ -107,7 +108,7 @@ edges=$(awk -v f=$STOP_V 'BEGIN{
 hz=$(awk -v e="$edges" 'BEGIN{printf "%.2f", e/2/2.0}')
 echo "MEASURE toggle_wave_hz $hz Hz"
 check "toggle-wave-at-10hz $hz Hz" within "$hz" 8.5 11.5
-$D measure-reaction --fault "kill -STOP $PID" --gpio-value $STOP_V --dynamic --hold-ms 250 --can vcan0 --json > /tmp/r.json 2>/dev/null
+timeout 40 $D measure-reaction --ready-timeout-s 15 --fault "kill -STOP $PID" --gpio-value $STOP_V --dynamic --hold-ms 250 --can vcan0 --json > /tmp/r.json 2>/dev/null
 echo "INFO hang $(cat /tmp/r.json)"
 g=$(json_num /tmp/r.json gpio_ms); c=$(json_num /tmp/r.json can_ms)
 echo "MEASURE reaction_hang_wave_stops_ms $g ms"; echo "MEASURE reaction_hang_can_ms $c ms"
@@ -117,7 +118,7 @@ kill -9 $PID; kill -CONT $PID 2>/dev/null; wait $PID 2>/dev/null
 
 # 6. A camera unplugged (vivid's Disconnect control): camera_stale -> STOP; the replug is seen.
 start_daemon || fail "daemon-restart-2"
-$D measure-reaction --fault "v4l2-ctl -d /dev/v4l/by-path/platform-vivid.0-video-index0 -c disconnect=1" \
+timeout 40 $D measure-reaction --ready-timeout-s 15 --fault "v4l2-ctl -d /dev/v4l/by-path/platform-vivid.0-video-index0 -c disconnect=1" \
   --gpio-value $STOP_V --can vcan0 --json > /tmp/r.json 2>/dev/null
 echo "INFO unplug $(cat /tmp/r.json)"
 g=$(json_num /tmp/r.json gpio_ms); c=$(json_num /tmp/r.json can_ms)
@@ -128,6 +129,7 @@ check "camera-unplug-can-says-camera-fault" sh -c "$D can-monitor vcan0 --durati
 reload_vivid || fail "vivid-reload"
 i=0; o=0; while [ $i -lt 40 ]; do o=$(metric 'hrc_camera_opens_total{camera="cam01"}'); [ "$o" = 2 ] && break; sleep 0.25; i=$((i+1)); done
 check "camera-replug-reopened opens=$o" [ "$o" = 2 ]
-check "replug-stays-stopped-until-reset" [ "$(cat $STOP_V)" = 0 ]
+i=0; while [ $i -lt 100 ] && [ "$(cat $STOP_V)" != 1 ]; do sleep 0.1; i=$((i+1)); done
+check "camera-replug-back-to-run (auto fault restart)" [ "$(cat $STOP_V)" = 1 ]
 stop_daemon
 echo "INFO daemon log tail:"; tail -5 $LOG | sed 's/^/INFO   /'

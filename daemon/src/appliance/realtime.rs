@@ -1,0 +1,17 @@
+//! Real-time priority for the threads on the safety path (outputs above pipeline above capture),
+//! so that on a loaded box the output cycle keeps its period. Needs CAP_SYS_NICE or an RTPRIO
+//! rlimit (`LimitRTPRIO=` in the unit); without either it logs a warning and runs at normal
+//! priority.
+
+/// Puts the calling thread under SCHED_FIFO at `priority` (1-99).
+pub fn raise(thread: &str, priority: i32) {
+    let param = libc::sched_param { sched_priority: priority };
+    // SAFETY: pthread_self() is the calling thread; `param` is a valid sched_param for the call.
+    let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+    if rc != 0 {
+        tracing::warn!(
+            "{thread} thread: SCHED_FIFO {priority} refused ({}); running at normal priority",
+            std::io::Error::from_raw_os_error(rc)
+        );
+    }
+}
