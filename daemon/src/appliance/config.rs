@@ -20,6 +20,9 @@ pub struct ApplianceConfig {
     /// Supervisor deadlines.
     #[serde(default)]
     pub supervisor: SupervisorConfig,
+    /// Fusion settings.
+    #[serde(default)]
+    pub fusion: FusionSection,
     /// Prometheus text metrics on this address (localhost only), e.g. "127.0.0.1:9187"; none if absent.
     pub metrics_addr: Option<String>,
 }
@@ -58,6 +61,20 @@ pub struct Pose2dConfig {
     pub detections: Option<PathBuf>,
     /// The rig calibration (Pose2Sim TOML), needed by fusion.
     pub calibration: Option<PathBuf>,
+}
+
+/// `[fusion]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FusionSection {
+    /// Particles per joint (the filter's cost is linear in it).
+    pub particles_per_joint: usize,
+}
+
+impl Default for FusionSection {
+    fn default() -> Self {
+        FusionSection { particles_per_joint: crate::fusion::FusionConfig::default().particles_per_joint }
+    }
 }
 
 /// `[supervisor]`.
@@ -136,6 +153,9 @@ impl ApplianceConfig {
                 }
             }
             s => return Err(format!("pose2d.stage = \"{s}\": expected \"absent\" or \"recorded\"")),
+        }
+        if !(16..=4096).contains(&self.fusion.particles_per_joint) {
+            return Err(format!("fusion.particles_per_joint = {}: must be 16..=4096", self.fusion.particles_per_joint));
         }
         let s = &self.supervisor;
         for (k, v) in [

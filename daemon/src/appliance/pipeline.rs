@@ -72,7 +72,6 @@ impl Pipeline {
         let mut last_decision = Instant::now();
         let mut last_state = crate::safety::State::Stop;
         let mut last_cause: Option<&'static str> = None;
-        super::realtime::raise("pipeline", 40);
         let stale_ns = (self.engine.config().faults.camera_stale_ms * 1e6) as u64;
         while !shared.shutdown.load(Relaxed) {
             match self.rx.recv_timeout(period) {

@@ -1,5 +1,6 @@
-//! Real-time priority for the threads on the safety path (outputs above pipeline above capture),
-//! so that on a loaded box the output cycle keeps its period. Needs CAP_SYS_NICE or an RTPRIO
+//! Real-time priority for the output thread, so that on a loaded box the output cycle keeps its
+//! period. Only that thread: a real-time pipeline starved the capture threads in the emulated
+//! guest (measured), and the supervisor's deadlines catch a pipeline that falls behind. Needs CAP_SYS_NICE or an RTPRIO
 //! rlimit (`LimitRTPRIO=` in the unit); without either it logs a warning and runs at normal
 //! priority.
 

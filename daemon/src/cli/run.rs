@@ -80,7 +80,15 @@ pub fn run(a: RunArgs) -> Result<()> {
             for (i, n) in names.iter().enumerate() {
                 idx[i] = rig.index_of_loose(n).with_context(|| format!("camera {n}: not in the calibration"))?;
             }
-            Some((ParticleFilter::new(rig, FusionConfig::default()), idx))
+            // Live cameras are not synchronised: a frame up to the set tolerance plus one frame period
+            // older than the filter's time is still applied (at the filter's time), not dropped.
+            let window_ms = cfg.capture.frame_set_tolerance_ms + 1000.0 / f64::from(cfg.capture.fps);
+            let fc = FusionConfig {
+                particles_per_joint: cfg.fusion.particles_per_joint,
+                observation_window_ms: window_ms.max(FusionConfig::default().observation_window_ms),
+                ..FusionConfig::default()
+            };
+            Some((ParticleFilter::new(rig, fc), idx))
         }
         None => None,
     };
