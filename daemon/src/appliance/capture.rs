@@ -48,6 +48,14 @@ pub fn run(index: usize, cfg: CameraConfig, shared: Arc<Shared>, tx: SyncSender<
             match camera.next(&mut frame) {
                 Ok(()) => {
                     cam.connected.store(true, Relaxed);
+                    // A frame cannot have been captured after it was dequeued. vivid stamps the
+                    // nominal time of the frame period, which can lie ahead of now; the engine
+                    // rightly refuses poses from the future, so the stamp is capped at now.
+                    let now = kernel_monotonic_ns();
+                    if frame.timestamp_ns > now {
+                        cam.future_stamps.fetch_add(1, Relaxed);
+                        frame.timestamp_ns = now;
+                    }
                     if let Some(l) = last_seq
                         && frame.sequence > l + 1
                     {

@@ -60,6 +60,11 @@ pub fn render(shared: &Shared, start_ns: u64) -> String {
     for c in &shared.cameras {
         let _ = writeln!(s, "hrc_camera_dropped_total{{camera=\"{}\"}} {}", c.name, c.dropped.load(Relaxed));
     }
+    let _ = writeln!(s, "# TYPE hrc_camera_future_stamps_total counter");
+    for c in &shared.cameras {
+        let _ =
+            writeln!(s, "hrc_camera_future_stamps_total{{camera=\"{}\"}} {}", c.name, c.future_stamps.load(Relaxed));
+    }
     let _ = writeln!(s, "# TYPE hrc_camera_connected gauge");
     for c in &shared.cameras {
         let _ = writeln!(s, "hrc_camera_connected{{camera=\"{}\"}} {}", c.name, u8::from(c.connected.load(Relaxed)));

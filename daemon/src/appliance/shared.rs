@@ -20,6 +20,8 @@ pub struct CameraShared {
     pub frames: AtomicU64,
     /// Frames the driver skipped (sequence gaps).
     pub dropped: AtomicU64,
+    /// Frames whose kernel timestamp lay ahead of their dequeue time (capped).
+    pub future_stamps: AtomicU64,
     /// Consecutive identical frames.
     pub frozen_frames: AtomicU32,
     /// Open and streaming.
@@ -137,6 +139,7 @@ impl Shared {
                     last_frame_ns: AtomicU64::new(0),
                     frames: AtomicU64::new(0),
                     dropped: AtomicU64::new(0),
+                    future_stamps: AtomicU64::new(0),
                     frozen_frames: AtomicU32::new(0),
                     connected: AtomicBool::new(false),
                     opens: AtomicU64::new(0),

@@ -319,6 +319,10 @@ impl Receiver {
             return Ok(None);
         }
         let Some((normal, t_ns)) = self.pending.take() else {
+            if self.last_accepted_ns.is_none() {
+                // Listening started between a normal frame and its copy: nothing to refuse yet.
+                return Ok(None);
+            }
             return Err(StreamError::Unpaired("inverted copy without its normal frame"));
         };
         if now_ns.saturating_sub(t_ns) > self.pair_window_ns {
@@ -445,6 +449,8 @@ mod tests {
     fn receiver_refuses_unpaired_and_late_copies() {
         let mut rx = Receiver::new(DEFAULT_BASE_ID, RECEIVER_TIMEOUT_MS);
         let n = msg(1).encode(DEFAULT_BASE_ID);
+        assert_eq!(rx.feed(0x1A1, &invert(&n), 0), Ok(None), "a copy before anything was heard is ignored");
+        send(&mut rx, msg(0), 0).unwrap();
         assert!(matches!(rx.feed(0x1A1, &invert(&n), 0), Err(StreamError::Unpaired(_))));
         rx.feed(0x1A0, &n, 0).unwrap();
         assert!(matches!(rx.feed(0x1A0, &n, 1), Err(StreamError::Unpaired(_))));

@@ -55,6 +55,7 @@ for c in cam01 cam02 cam03 cam04; do
 done
 sets=$(awk -v a="$(grep '^hrc_frame_sets_total' $f1 | awk '{print $2}')" -v b="$(grep '^hrc_frame_sets_total' $f2 | awk '{print $2}')" 'BEGIN{printf "%.2f", (b-a)/6}')
 echo "MEASURE frame_sets_per_s $sets sets/s"
+grep '^hrc_camera_future_stamps_total' $f2 | sed 's/^/INFO /'
 skew=$(grep '^hrc_frame_set_skew_seconds' $f2 | awk '{print $2*1000}')
 echo "MEASURE frame_set_skew_ms $skew ms"
 for s in pose2d fusion engine; do echo "MEASURE stage_${s}_ms $(grep "^hrc_stage_seconds{stage=\"$s\"}" $f2 | awk '{print $2*1000}') ms"; done
