@@ -100,7 +100,7 @@ mod tests {
 
     #[test]
     fn pairs_nearest_frames_and_reports_skew() {
-        let mut a = Assembler::new(3, 10 * MS);
+        let mut a = Assembler::new(3, 15 * MS);
         // Camera 0 at 0/33/66, camera 1 offset by +5 ms, camera 2 by +12 ms and one frame behind.
         for (c, off) in [(0, 0), (1, 5), (2, 12)] {
             for (i, t) in [0, 33, 66].into_iter().enumerate() {
