@@ -2,6 +2,7 @@
 //! tests share one code path. The data flow is DESIGN.md's: pose2d -> fusion -> activity -> safety.
 #![deny(missing_docs)]
 
+pub mod activity;
 pub mod cli;
 pub mod eval;
 pub mod fusion;

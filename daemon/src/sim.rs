@@ -130,3 +130,74 @@ mod tests {
         assert_eq!(a.detect(&c, &t), b.detect(&c, &t));
     }
 }
+
+/// The paper's lab: a 5.49 x 4.57 x 2.59 m room (floor corner at the origin, X along the long
+/// wall, Z up), four 1920x1080 cameras with a 118.2 degree horizontal field of view, 0.15 m in
+/// from the walls and 0.2 m below the ceiling in each corner, aimed at the room's centre 1 m above
+/// the floor. Pinhole, no distortion (the paper's cameras were calibrated and undistorted).
+pub mod lab {
+    use calibration::{Camera, Distortion, Intrinsics, Rig};
+    use nalgebra::{Matrix3, Rotation3, Vector3};
+
+    /// Room size, m (x, y, z).
+    pub const ROOM_M: [f64; 3] = [5.49, 4.57, 2.59];
+    /// Image size, px.
+    pub const IMAGE_PX: (u32, u32) = (1920, 1080);
+    /// Horizontal field of view, degrees.
+    pub const HFOV_DEG: f64 = 118.2;
+
+    /// A camera at `centre` looking at `target` (world Z up; image y points down).
+    pub fn look_at(name: &str, centre: Vector3<f64>, target: Vector3<f64>) -> Camera {
+        let z = (target - centre).normalize();
+        let x = z.cross(&Vector3::z()).normalize();
+        let y = z.cross(&x);
+        // Rows of the world->camera rotation are the camera axes in world coordinates.
+        let r = Rotation3::from_matrix_unchecked(Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]));
+        let f = (IMAGE_PX.0 as f64 / 2.0) / (HFOV_DEG.to_radians() / 2.0).tan();
+        let intr = Intrinsics { fx: f, fy: f, cx: IMAGE_PX.0 as f64 / 2.0, cy: IMAGE_PX.1 as f64 / 2.0 };
+        let t = -(r * centre);
+        Camera::new(name, IMAGE_PX, intr, Distortion::default(), r.scaled_axis(), t)
+    }
+
+    /// The four-camera rig.
+    pub fn rig() -> Rig {
+        let [w, d, h] = ROOM_M;
+        let target = Vector3::new(w / 2.0, d / 2.0, 1.0);
+        let corners = [(0.15, 0.15), (w - 0.15, 0.15), (w - 0.15, d - 0.15), (0.15, d - 0.15)];
+        let cameras = corners
+            .iter()
+            .enumerate()
+            .map(|(i, (x, y))| look_at(&format!("lab{}", i + 1), Vector3::new(*x, *y, h - 0.2), target))
+            .collect();
+        Rig { cameras }
+    }
+}
+
+/// Which joints the person's own torso hides from `camera`: the torso is a capsule of radius
+/// `radius_m` from the mid-hips to the mid-shoulders; a joint is hidden when the line of sight to
+/// it passes through the capsule in front of it. Joints of the capsule's own axis are never hidden.
+pub fn self_occluded(camera: &Camera, truth: &[Option<[f64; 3]>; NUM_JOINTS], radius_m: f64) -> [bool; NUM_JOINTS] {
+    use nalgebra::Vector3;
+    let mut out = [false; NUM_JOINTS];
+    let v = |p: [f64; 3]| Vector3::new(p[0], p[1], p[2]);
+    let mid = |a: Option<[f64; 3]>, b: Option<[f64; 3]>| Some((v(a?) + v(b?)) * 0.5);
+    let (Some(hip), Some(sh)) = (mid(truth[7], truth[8]), mid(truth[1], truth[2])) else { return out };
+    let c = camera.centre_world().coords;
+    for (slot, p) in out.iter_mut().zip(truth) {
+        let Some(p) = p else { continue };
+        let p = v(*p);
+        // Closest points between the sight line c->p and the torso axis hip->sh.
+        let (d1, d2, r) = (p - c, sh - hip, c - hip);
+        let (a, e, f) = (d1.dot(&d1), d2.dot(&d2), d2.dot(&r));
+        let (b, cc) = (d1.dot(&d2), d1.dot(&r));
+        let denom = a * e - b * b;
+        let s = if denom > 1e-12 { ((b * f - cc * e) / denom).clamp(0.0, 1.0) } else { 0.0 };
+        let t = ((b * s + f) / e).clamp(0.0, 1.0);
+        let s = ((b * t - cc) / a).clamp(0.0, 1.0);
+        let gap = (c + d1 * s - (hip + d2 * t)).norm();
+        // Hidden if the torso is crossed clearly before the joint (not at the joint itself).
+        let behind_m = (1.0 - s) * d1.norm();
+        *slot = gap < radius_m && behind_m > radius_m;
+    }
+    out
+}

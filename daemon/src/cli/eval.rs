@@ -15,6 +15,8 @@ use crate::sim::SimConfig;
 pub enum EvalCommand {
     /// Fusion accuracy and time per frame of the particle filter, plain DLT and the Pose2Sim strategy.
     Fusion(FusionArgs),
+    /// Activity recognition: accuracy, per-class P/R/F1, confusion matrix (PNG), PR curves.
+    Activity(super::activity::EvalActivityArgs),
 }
 
 /// Options of `eval fusion`.
@@ -71,6 +73,7 @@ pub struct FusionArgs {
 pub fn run(cmd: EvalCommand) -> Result<()> {
     match cmd {
         EvalCommand::Fusion(a) => fusion(a),
+        EvalCommand::Activity(a) => super::activity::run_eval(a),
     }
 }
 

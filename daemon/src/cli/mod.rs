@@ -2,6 +2,7 @@
 //! JSON document on stdout; logs go to stderr. Errors are reported once, at this edge, with
 //! their chain of causes.
 
+mod activity;
 pub mod calibrate;
 mod config_cmd;
 mod demo;
@@ -35,6 +36,8 @@ pub enum Command {
     /// Measure the fusion methods (simulated on ground truth, or on a real recording).
     #[command(subcommand)]
     Eval(eval::EvalCommand),
+    /// Train the activity model from labelled recordings (placed in the virtual lab, fused).
+    Train(activity::TrainArgs),
 }
 
 /// Runs the binary; the exit code is 0 on success, 1 on an error, 2 on a usage error.
@@ -53,6 +56,7 @@ pub fn main() -> std::process::ExitCode {
         Command::Config(c) => config_cmd::run(c),
         Command::Demo(a) => demo::run(a),
         Command::Eval(c) => eval::run(c),
+        Command::Train(a) => activity::run_train(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

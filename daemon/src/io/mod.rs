@@ -1,11 +1,16 @@
 //! Importers of recorded poses, each mapping its source skeleton onto the 15 joints:
-//! OpenPose JSON 2D detections, CMU Panoptic 3D ground truth, and TRC marker files.
+//! OpenPose JSON 2D detections, CMU Panoptic 3D ground truth, TRC marker files, and the labelled
+//! skeleton sequences for activity training (UTKinect-Action3D, MSR Action3D, BVH).
 //!
 //! Every error names the file and what in it is wrong ([`DataError`]).
 
+pub mod bvh;
+pub mod motion;
+pub mod msr_action3d;
 pub mod openpose;
 pub mod panoptic_gt;
 pub mod trc;
+pub mod utkinect;
 
 use std::path::{Path, PathBuf};
 

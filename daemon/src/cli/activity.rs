@@ -1,0 +1,312 @@
+//! `hrc-guard train` and `hrc-guard eval activity`: the activity model from the shared recordings,
+//! and its scores per camera count.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use serde_json::json;
+
+use crate::activity::dataset::{self, LabelledClip, PrepConfig, Sequence, Source, Split};
+use crate::activity::features::{FeatureVec, NUM_FEATURES};
+use crate::activity::infer::{MatVec, Network};
+use crate::activity::metrics::{self, Scored};
+use crate::activity::model::{InputKind, ModelFile, Provenance};
+use crate::activity::train::{TrainConfig, train};
+use crate::activity::{CLASSES, WINDOW};
+use crate::eval::progress;
+
+/// How windows are split into train/validation/test.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SplitKind {
+    /// By subject: no window of a test subject is trained on (the honest one).
+    Subject,
+    /// The paper's random 65/15/20 split of windows (overlapping windows leak across).
+    Random,
+}
+
+/// Options of `train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Labelled data: utkinect:<dir>, msr:<dir>, bvh:<dir> (repeat).
+    #[arg(long = "data", required = true)]
+    pub data: Vec<Source>,
+    /// Camera counts to train on, e.g. `2,3,4` (fused 3D) or `1` (one camera's 2D joints).
+    #[arg(long, value_delimiter = ',', default_value = "2,3,4")]
+    pub cameras: Vec<usize>,
+    /// LSTM units (the paper's 500).
+    #[arg(long, default_value_t = 64)]
+    pub hidden: usize,
+    /// Epochs at most (the paper's 100).
+    #[arg(long, default_value_t = 100)]
+    pub epochs: usize,
+    /// Stop after this many epochs without a better validation accuracy.
+    #[arg(long, default_value_t = 15)]
+    pub patience: usize,
+    /// Adam learning rate (the paper's 2e-4).
+    #[arg(long, default_value_t = 2e-4)]
+    pub lr: f64,
+    /// Windows per batch.
+    #[arg(long, default_value_t = 32)]
+    pub batch: usize,
+    /// Random placements of each clip in the lab per camera count.
+    #[arg(long, default_value_t = 3)]
+    pub placements: usize,
+    /// The split.
+    #[arg(long, value_enum, default_value_t = SplitKind::Subject)]
+    pub split: SplitKind,
+    /// Seed of everything.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Threads for the data preparation.
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Cache of prepared windows (empty: none).
+    #[arg(long, default_value = "target/activity-cache")]
+    pub cache: PathBuf,
+    /// Where to write the model.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Print one JSON document.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Options of `eval activity`.
+#[derive(Debug, Args)]
+pub struct EvalActivityArgs {
+    /// The model file.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Labelled data: utkinect:<dir>, msr:<dir>, bvh:<dir> (repeat).
+    #[arg(long = "data", required = true)]
+    pub data: Vec<Source>,
+    /// Cameras, 1-4 (1 needs a 2D model, 2-4 a 3D one).
+    #[arg(long, default_value_t = 4)]
+    pub cameras: usize,
+    /// Score every window, not only those of the model's test subjects (its training data included).
+    #[arg(long)]
+    pub all_subjects: bool,
+    /// Threads for the data preparation.
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Cache of prepared windows (empty: none).
+    #[arg(long, default_value = "target/activity-cache")]
+    pub cache: PathBuf,
+    /// Folder for the confusion-matrix PNG and the precision-recall SVG.
+    #[arg(long, default_value = "activity-report")]
+    pub report: PathBuf,
+    /// Print one JSON document.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn cache(p: &std::path::Path) -> Option<&std::path::Path> {
+    (!p.as_os_str().is_empty()).then_some(p)
+}
+
+fn load_and_prepare(
+    data: &[Source],
+    cameras: &[usize],
+    placements: usize,
+    seed: u64,
+    threads: usize,
+    cache_dir: Option<&std::path::Path>,
+) -> Result<(Vec<LabelledClip>, Vec<Sequence>, dataset::LoadReport)> {
+    let (clips, report) = dataset::load(data, seed, true).context("loading the labelled data")?;
+    tracing::info!(clips = clips.len(), excluded = report.excluded.len(), too_short = report.too_short.len(), "clips loaded");
+    let mut seqs = Vec::new();
+    for &c in cameras {
+        let bar = progress(0, &format!("placing, simulating and fusing ({c} camera{})", if c == 1 { "" } else { "s" }));
+        let cfg = PrepConfig { cameras: c, placements, seed };
+        seqs.extend(dataset::prepare_cached(data, &clips, cfg, threads, cache_dir, &bar)?);
+        bar.finish_and_clear();
+    }
+    Ok((clips, seqs, report))
+}
+
+fn rows(seq: &Sequence, start: usize) -> impl Iterator<Item = &FeatureVec> {
+    seq.window(start).chunks_exact(NUM_FEATURES).map(|r| r.try_into().expect("rows are NUM_FEATURES wide"))
+}
+
+/// Scores windows with a network.
+pub fn score<M: MatVec>(net: &mut Network<M>, seqs: &[Sequence], windows: &[(usize, usize)]) -> Vec<Scored> {
+    windows
+        .iter()
+        .map(|&(i, s)| Scored { truth: seqs[i].class as usize, probs: net.window(rows(&seqs[i], s)), synthetic: seqs[i].synthetic })
+        .collect()
+}
+
+fn split_of(kind: SplitKind, seqs: &[Sequence], seed: u64) -> Split {
+    match kind {
+        SplitKind::Subject => dataset::split_by_subject(seqs, seed),
+        SplitKind::Random => dataset::split_random(seqs, seed),
+    }
+}
+
+/// Runs `train`.
+pub fn run_train(a: TrainArgs) -> Result<()> {
+    if a.cameras.is_empty() || a.cameras.iter().any(|c| !(1..=4).contains(c)) {
+        bail!("--cameras: each count must be 1-4, got {:?}", a.cameras);
+    }
+    let two_d = a.cameras.contains(&1);
+    if two_d && a.cameras.len() > 1 {
+        bail!("--cameras: 1 (a 2D model) cannot be mixed with 2-4 (a 3D model)");
+    }
+    if !(1..=4096).contains(&a.hidden) || a.epochs == 0 || a.batch == 0 || a.placements == 0 {
+        bail!("--hidden must be 1-4096 and --epochs, --batch, --placements at least 1");
+    }
+    let t0 = Instant::now();
+    let (_, seqs, report) = load_and_prepare(&a.data, &a.cameras, a.placements, a.seed, a.threads, cache(&a.cache))?;
+    let prep_s = t0.elapsed().as_secs_f64();
+    let split = split_of(a.split, &seqs, a.seed);
+    if split.train.is_empty() || split.test.is_empty() {
+        bail!("the split left no training or no test window ({} sequences)", seqs.len());
+    }
+    let cfg = TrainConfig {
+        hidden: a.hidden,
+        epochs: a.epochs,
+        patience: a.patience,
+        batch: a.batch,
+        lr: a.lr,
+        dropout: 0.5,
+        seed: a.seed,
+    };
+    let bar = progress(a.epochs as u64, "training");
+    let t1 = Instant::now();
+    let trained = train(&seqs, &split.train, &split.val, &cfg, |_, loss, acc| {
+        bar.set_message(format!("training (loss {loss:.3}, val {:.1} %)", acc * 100.0));
+        bar.inc(1);
+    })
+    .map_err(|e| anyhow::anyhow!("training: {e}"))?;
+    bar.finish_and_clear();
+    let train_s = t1.elapsed().as_secs_f64();
+    let provenance = Provenance {
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+        seed: a.seed,
+        epochs: (trained.epochs_run, trained.best_epoch),
+        train_windows: split.train.len(),
+        val_accuracy: trained.val_accuracy,
+        split: format!("{:?}", a.split).to_lowercase(),
+        test_subjects: split.test_subjects.clone(),
+        cameras: a.cameras.iter().map(|c| *c as u8).collect(),
+        placements: a.placements,
+    };
+    let kind = if two_d { InputKind::Camera2D } else { InputKind::Fused3D };
+    let model = ModelFile::new(kind, a.hidden, trained.mean, trained.inv_std, trained.weights, provenance);
+    model.save(&a.out)?;
+    let size = std::fs::metadata(&a.out).map(|m| m.len()).unwrap_or(0);
+    let int8 = score(&mut Network::int8(&model), &seqs, &split.test);
+    let float = score(&mut Network::float(&model), &seqs, &split.test);
+    let mut test = metrics::report(&int8);
+    test["accuracy_float"] = json!(metrics::accuracy(&float));
+    let real_float: Vec<Scored> = float.iter().filter(|s| !s.synthetic).copied().collect();
+    test["accuracy_real_float"] = json!(metrics::accuracy(&real_float));
+    let doc = json!({
+        "model": a.out.display().to_string(),
+        "model_bytes": size,
+        "input": format!("{kind:?}"),
+        "hidden": a.hidden,
+        "cameras": a.cameras,
+        "split": format!("{:?}", a.split).to_lowercase(),
+        "test_subjects": split.test_subjects,
+        "train_windows": split.train.len(),
+        "val_windows": split.val.len(),
+        "test_windows": split.test.len(),
+        "epochs_run": trained.epochs_run,
+        "best_epoch": trained.best_epoch,
+        "val_accuracy": trained.val_accuracy,
+        "history": trained.history,
+        "prepare_s": prep_s,
+        "train_s": train_s,
+        "clips": report.clips,
+        "excluded": report.excluded.len(),
+        "too_short": report.too_short,
+        "skipped": report.skipped,
+        "test": test,
+    });
+    if a.json {
+        println!("{doc}");
+    } else {
+        println!(
+            "model {} ({} bytes, {} units): test accuracy {:.1} % int8 / {:.1} % float on {} windows ({} real: {:.1} %); best epoch {} of {}; val {:.1} %",
+            a.out.display(),
+            size,
+            a.hidden,
+            metrics::accuracy(&int8) * 100.0,
+            metrics::accuracy(&float) * 100.0,
+            int8.len(),
+            doc["test"]["real_windows"],
+            doc["test"]["accuracy_real"].as_f64().unwrap_or(0.0) * 100.0,
+            trained.best_epoch,
+            trained.epochs_run,
+            trained.val_accuracy * 100.0
+        );
+    }
+    Ok(())
+}
+
+/// Runs `eval activity`.
+pub fn run_eval(a: EvalActivityArgs) -> Result<()> {
+    let model = ModelFile::load(&a.model)?;
+    if !(1..=4).contains(&a.cameras) {
+        bail!("--cameras must be 1-4, got {}", a.cameras);
+    }
+    match (model.input, a.cameras) {
+        (InputKind::Camera2D, c) if c != 1 => bail!("{}: a one-camera (2D) model; pass --cameras 1", a.model.display()),
+        (InputKind::Fused3D, 1) => bail!("{}: a fused-3D model needs 2-4 cameras; use a 2D model for --cameras 1", a.model.display()),
+        _ => {}
+    }
+    let p = &model.provenance;
+    let (_, seqs, _) = load_and_prepare(&a.data, &[a.cameras], p.placements.max(1), p.seed, a.threads, cache(&a.cache))?;
+    let windows: Vec<(usize, usize)> = seqs
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| a.all_subjects || p.test_subjects.is_empty() || p.test_subjects.contains(&s.subject))
+        .flat_map(|(i, s)| s.window_starts().map(move |w| (i, w)))
+        .collect();
+    if windows.is_empty() {
+        bail!("no window to score: none of the model's test subjects {:?} is in the data (pass --all-subjects?)", p.test_subjects);
+    }
+    let t0 = Instant::now();
+    let int8 = score(&mut Network::int8(&model), &seqs, &windows);
+    let us_per_window = t0.elapsed().as_secs_f64() * 1e6 / windows.len() as f64;
+    let float = score(&mut Network::float(&model), &seqs, &windows);
+    std::fs::create_dir_all(&a.report).with_context(|| format!("creating {}", a.report.display()))?;
+    let png = a.report.join(format!("confusion-{}cam.png", a.cameras));
+    metrics::confusion_png(&int8, &png).with_context(|| format!("writing {}", png.display()))?;
+    let svg = a.report.join(format!("pr-curves-{}cam.svg", a.cameras));
+    std::fs::write(&svg, metrics::pr_svg(&int8)).with_context(|| format!("writing {}", svg.display()))?;
+    let mut doc = metrics::report(&int8);
+    doc["accuracy_float"] = json!(metrics::accuracy(&float));
+    doc["cameras"] = json!(a.cameras);
+    doc["model"] = json!(a.model.display().to_string());
+    doc["split"] = json!(if a.all_subjects { "all".to_owned() } else { p.split.clone() });
+    doc["test_subjects"] = json!(p.test_subjects);
+    doc["us_per_window_int8"] = json!(us_per_window);
+    doc["confusion_png"] = json!(png.display().to_string());
+    doc["pr_curves_svg"] = json!(svg.display().to_string());
+    if a.json {
+        println!("{doc}");
+    } else {
+        println!(
+            "{} cameras, {} windows ({} real): accuracy {:.1} % (real {:.1} %, synthetic {:.1} %), macro F1 {:.3}; float {:.1} %",
+            a.cameras,
+            doc["windows"],
+            doc["real_windows"],
+            doc["accuracy"].as_f64().unwrap_or(0.0) * 100.0,
+            doc["accuracy_real"].as_f64().unwrap_or(0.0) * 100.0,
+            doc["accuracy_synthetic"].as_f64().unwrap_or(0.0) * 100.0,
+            doc["macro_f1"].as_f64().unwrap_or(0.0),
+            metrics::accuracy(&float) * 100.0
+        );
+        for (c, name) in CLASSES.iter().map(|c| c.name()).enumerate() {
+            let pc = &doc["per_class"][name];
+            println!("  {name:<17} P {:.2} R {:.2} F1 {:.2} n {}", pc["precision"].as_f64().unwrap_or(0.0), pc["recall"].as_f64().unwrap_or(0.0), pc["f1"].as_f64().unwrap_or(0.0), doc["confusion"][c].as_array().map_or(0, |r| r.iter().filter_map(|v| v.as_u64()).sum::<u64>()));
+        }
+        println!("wrote {} and {}", png.display(), svg.display());
+    }
+    let _ = WINDOW;
+    Ok(())
+}

@@ -1,0 +1,178 @@
+//! Activity recognition on the shared real recordings (UTKinect, MSR Action3D, Bandai BVH) when
+//! they are present (each test says so and passes vacuously when they are absent), bad input, and a
+//! tiny training run that must be deterministic and learn.
+
+use std::path::{Path, PathBuf};
+
+use hrc_guard::activity::dataset::{self, Sequence, Source};
+use hrc_guard::activity::features::NUM_FEATURES;
+use hrc_guard::activity::infer::Network;
+use hrc_guard::activity::model::{InputKind, ModelFile, Provenance};
+use hrc_guard::activity::train::{TrainConfig, train};
+use hrc_guard::activity::{WINDOW, class_index};
+use hrc_guard::io::motion::MotionClip;
+use hrc_guard::io::{bvh, msr_action3d, utkinect};
+use hrc_guard::safety::Activity;
+use hrc_guard::skeleton::{NUM_JOINTS, Positions};
+
+fn shared(name: &str) -> Option<PathBuf> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/datasets").join(name);
+    let alt = Path::new("/work/shared/datasets").join(name);
+    [p, alt].into_iter().find(|p| p.is_dir()).or_else(|| {
+        eprintln!("shared dataset {name} absent: test skipped");
+        None
+    })
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+/// Share of frames whose skeleton is a real (not mirrored) person: left - right points along
+/// up x forward, with the toes giving forward.
+fn right_handed_share(clips: &[MotionClip]) -> f64 {
+    let (mut ok, mut n) = (0.0, 0.0);
+    for f in clips.iter().flat_map(|c| &c.frames) {
+        let (Some(ls), Some(rs), Some(la), Some(lt), Some(ra), Some(rt)) = (f[1], f[2], f[11], f[13], f[12], f[14]) else {
+            continue;
+        };
+        let fwd = [lt[0] - la[0] + rt[0] - ra[0], lt[1] - la[1] + rt[1] - ra[1]];
+        if fwd[0].hypot(fwd[1]) < 0.05 {
+            continue;
+        }
+        let left = [-fwd[1], fwd[0]]; // up x forward, horizontal
+        let s = sub(ls, rs);
+        n += 1.0;
+        if s[0] * left[0] + s[1] * left[1] > 0.0 {
+            ok += 1.0;
+        }
+    }
+    ok / n.max(1.0)
+}
+
+fn heights_ok(clips: &[MotionClip]) {
+    for c in clips {
+        let mid = &c.frames[c.frames.len() / 2];
+        if let (Some(nose), Some(ankle)) = (mid[0], mid[11]) {
+            assert!(nose[2] - ankle[2] > 0.3 && nose[2] < 2.3, "{}: nose {nose:?} ankle {ankle:?}", c.source);
+        }
+    }
+}
+
+#[test]
+fn utkinect_importer_on_the_real_set() {
+    let Some(dir) = shared("utkinect") else { return };
+    let l = utkinect::read_dir(&dir).unwrap();
+    let nan: Vec<_> = l.skipped.iter().filter(|s| s.contains("not two numbers")).collect();
+    assert_eq!(nan.len(), 1, "the one NaN range: {:?}", l.skipped);
+    assert!(nan[0].contains("carry"));
+    assert!(l.clips.len() >= 150, "{} clips", l.clips.len());
+    assert!(l.clips.iter().all(|c| c.fps == 30.0 && !c.frames.is_empty()));
+    heights_ok(&l.clips);
+    let share = right_handed_share(&l.clips);
+    assert!(share > 0.8, "UTKinect skeletons mirrored? {share}");
+}
+
+#[test]
+fn msr_importer_resamples_15_to_30_hz_and_keeps_sides() {
+    let Some(dir) = shared("msr-action3d") else { return };
+    let clips = msr_action3d::read_dir(&dir).unwrap();
+    assert_eq!(clips.len(), 69);
+    let raw = std::fs::read_to_string(dir.join("a03_s01_e01_skeleton3D.txt")).unwrap();
+    let raw_frames = raw.lines().count() / 20;
+    let c = clips.iter().find(|c| c.source == "msr:a03_s01_e01").unwrap();
+    assert_eq!(c.label, "hammer");
+    assert_eq!(c.frames.len(), 2 * raw_frames - 1);
+    heights_ok(&clips);
+    let share = right_handed_share(&clips);
+    assert!(share > 0.8, "MSR skeletons mirrored? {share}");
+}
+
+#[test]
+fn bandai_bvh_is_metres_z_up_and_labelled() {
+    let Some(dir) = shared("bandai") else { return };
+    let clips = bvh::read_dir(&dir, None).unwrap();
+    assert_eq!(clips.len(), 6);
+    assert!(clips.iter().any(|c| c.label == "raise-up-both-hands" && c.subject == "bandai:002"));
+    heights_ok(&clips);
+    let share = right_handed_share(&clips);
+    assert!(share > 0.8, "Bandai skeletons mirrored? {share}");
+    // Walking covers ground; hands-up puts the wrists above the nose at some point.
+    let walk = clips.iter().find(|c| c.label == "walk").unwrap();
+    let (a, b) = (walk.frames[0][7].unwrap(), walk.frames[walk.frames.len() - 1][7].unwrap());
+    assert!(a[0].hypot(a[1]) - b[0].hypot(b[1]) != 0.0 && sub(a, b)[0].hypot(sub(a, b)[1]) > 1.0);
+    let up = clips.iter().find(|c| c.label == "raise-up-both-hands").unwrap();
+    assert!(up.frames.iter().any(|f| f[5].unwrap()[2] > f[0].unwrap()[2]));
+}
+
+#[test]
+fn bad_labels_short_clips_and_empty_classes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let Some(bandai) = shared("bandai") else { return };
+    // A BVH in a folder whose name is no label: an error naming both.
+    let juggle = tmp.path().join("juggle");
+    std::fs::create_dir_all(&juggle).unwrap();
+    let src = bandai.join("data/dataset-2_walk_normal_001.bvh");
+    std::fs::copy(&src, juggle.join("07_01.bvh")).unwrap();
+    let e = dataset::load(&[Source::Bvh(tmp.path().to_owned())], 1, false).unwrap_err().to_string();
+    assert!(e.contains("juggle") && e.contains("bvh:07_01"), "{e}");
+    // Only walking: every other class is empty (the synthetic ladder comes from the walk).
+    std::fs::remove_dir_all(&juggle).unwrap();
+    let walking = tmp.path().join("walking");
+    std::fs::create_dir_all(&walking).unwrap();
+    std::fs::copy(&src, walking.join("07_01.bvh")).unwrap();
+    let e = dataset::load(&[Source::Bvh(tmp.path().to_owned())], 1, true).unwrap_err().to_string();
+    assert!(e.contains("sitting") && !e.contains("walking") && !e.contains("climbing_ladder"), "{e}");
+    let (clips, report) = dataset::load(&[Source::Bvh(tmp.path().to_owned())], 1, false).unwrap();
+    assert_eq!(report.clips["walking"], (1, 0));
+    assert_eq!(report.clips["climbing_ladder"], (0, 1));
+    assert!(clips.iter().any(|c| c.synthetic && c.clip.source.starts_with("synthetic:climbing_ladder")));
+}
+
+#[test]
+fn short_clips_are_padded_or_refused() {
+    let frame: Positions = [Some([0.0, 0.0, 1.0]); NUM_JOINTS];
+    let clip = |n: usize| MotionClip { source: "t".into(), subject: "s".into(), label: "walk".into(), fps: 30.0, frames: vec![frame; n] };
+    assert!(dataset::pad(clip(dataset::MIN_FRAMES - 1)).unwrap_err().contains("fewer than"));
+    assert_eq!(dataset::pad(clip(60)).unwrap().frames.len(), WINDOW);
+    assert_eq!(dataset::pad(clip(150)).unwrap().frames.len(), 150);
+    // Windows: 100 frames, hop 20.
+    let s = Sequence { subject: "s".into(), source: "t".into(), class: 0, synthetic: false, cameras: 4, features: vec![0.0; 180 * NUM_FEATURES] };
+    assert_eq!(s.window_starts().collect::<Vec<_>>(), vec![0, 20, 40, 60, 80]);
+    let s = Sequence { features: vec![0.0; 99 * NUM_FEATURES], ..s };
+    assert_eq!(s.window_starts().count(), 0);
+}
+
+/// Two classes told apart by a feature's rhythm: a tiny model must learn them, the same way twice.
+#[test]
+fn tiny_training_is_deterministic_and_learns() {
+    let mut seqs = Vec::new();
+    for k in 0..24 {
+        let class = if k % 2 == 0 { class_index(Activity::Walking) } else { class_index(Activity::Hammering) }.unwrap();
+        let freq = if k % 2 == 0 { 0.1 } else { 0.6 };
+        let mut features = vec![0.0f32; 140 * NUM_FEATURES];
+        for t in 0..140 {
+            features[t * NUM_FEATURES] = ((t as f32 + k as f32) * freq).sin();
+            features[t * NUM_FEATURES + 1] = 0.1 * k as f32;
+        }
+        seqs.push(Sequence { subject: format!("x:{}", k % 6), source: format!("t{k}"), class: class as u8, synthetic: false, cameras: 4, features });
+    }
+    let all: Vec<(usize, usize)> = seqs.iter().enumerate().flat_map(|(i, s)| s.window_starts().map(move |w| (i, w))).collect();
+    let cfg = TrainConfig { hidden: 8, epochs: 25, patience: 100, batch: 8, lr: 1e-2, dropout: 0.5, seed: 3 };
+    let a = train(&seqs, &all, &all, &cfg, |_, _, _| {}).unwrap();
+    let b = train(&seqs, &all, &all, &cfg, |_, _, _| {}).unwrap();
+    assert_eq!(a.weights, b.weights, "same seed, same weights");
+    assert!(a.val_accuracy > 0.9, "accuracy {}", a.val_accuracy);
+    let model = ModelFile::new(InputKind::Fused3D, 8, a.mean, a.inv_std, a.weights, Provenance::default());
+    let mut net = Network::int8(&model);
+    let right = all
+        .iter()
+        .filter(|(i, s)| {
+            let rows = seqs[*i].window(*s).chunks_exact(NUM_FEATURES).map(|r| r.try_into().unwrap());
+            let p = net.window(rows);
+            let best = (0..10).fold(0, |b, c| if p[c] > p[b] { c } else { b });
+            best == seqs[*i].class as usize
+        })
+        .count();
+    assert!(right as f64 / all.len() as f64 > 0.9, "int8 accuracy {right}/{}", all.len());
+}
