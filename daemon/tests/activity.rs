@@ -31,7 +31,7 @@ fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 /// Share of frames whose skeleton is a real (not mirrored) person: left - right points along
 /// up x forward, with the toes giving forward.
 fn right_handed_share(clips: &[MotionClip]) -> f64 {
-    let (mut ok, mut n) = (0.0, 0.0);
+    let (mut ok, mut n) = (0.0f64, 0.0f64);
     for f in clips.iter().flat_map(|c| &c.frames) {
         let (Some(ls), Some(rs), Some(la), Some(lt), Some(ra), Some(rt)) = (f[1], f[2], f[11], f[13], f[12], f[14]) else {
             continue;
@@ -51,11 +51,19 @@ fn right_handed_share(clips: &[MotionClip]) -> f64 {
 }
 
 fn heights_ok(clips: &[MotionClip]) {
+    // Z up, metres, grounded: in most frames the head is well above the ankle and below 2.3 m
+    // (bending clips dip, and Kinect loses a foot now and then).
     for c in clips {
-        let mid = &c.frames[c.frames.len() / 2];
-        if let (Some(nose), Some(ankle)) = (mid[0], mid[11]) {
-            assert!(nose[2] - ankle[2] > 0.3 && nose[2] < 2.3, "{}: nose {nose:?} ankle {ankle:?}", c.source);
+        let (mut up, mut n) = (0, 0);
+        for f in &c.frames {
+            if let (Some(nose), Some(ankle)) = (f[0], f[11]) {
+                n += 1;
+                if nose[2] - ankle[2] > 0.3 && nose[2] < 2.3 {
+                    up += 1;
+                }
+            }
         }
+        assert!(up * 2 > n, "{}: upright in {up} of {n} frames", c.source);
     }
 }
 
@@ -63,9 +71,14 @@ fn heights_ok(clips: &[MotionClip]) {
 fn utkinect_importer_on_the_real_set() {
     let Some(dir) = shared("utkinect") else { return };
     let l = utkinect::read_dir(&dir).unwrap();
-    let nan: Vec<_> = l.skipped.iter().filter(|s| s.contains("not two numbers")).collect();
-    assert_eq!(nan.len(), 1, "the one NaN range: {:?}", l.skipped);
-    assert!(nan[0].contains("carry"));
+    // The label file lists s09 and s10, whose joints files this copy lacks: skipped, named.
+    assert!(l.skipped.iter().all(|s| s.contains("s09") || s.contains("s10")), "{:?}", l.skipped);
+    // Its one NaN range parses as unusable (it belongs to an absent sequence here).
+    let text = std::fs::read_to_string(dir.join("actionLabel.txt")).unwrap();
+    let labels = utkinect::parse_labels(&dir.join("actionLabel.txt"), &text).unwrap();
+    let nan: Vec<_> = labels.iter().flat_map(|(s, a)| a.iter().filter(|r| r.1.is_none()).map(move |r| (s, &r.0))).collect();
+    assert_eq!(nan.len(), 1, "{nan:?}");
+    assert_eq!(nan[0].1, "carry");
     assert!(l.clips.len() >= 150, "{} clips", l.clips.len());
     assert!(l.clips.iter().all(|c| c.fps == 30.0 && !c.frames.is_empty()));
     heights_ok(&l.clips);
