@@ -43,7 +43,11 @@ fn frames() -> Vec<FeatureVec> {
 fn pose(i: usize) -> Pose3D {
     let mut p = Pose3D::empty(i as u64 * 33_333_333);
     for (j, s) in p.joints.iter_mut().enumerate() {
-        *s = Some(Joint3D { position_m: [2.0 + 0.01 * i as f64, 2.0 + 0.05 * j as f64, 0.1 * j as f64], covariance_m2: [[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 1e-4]], confidence: 0.9 });
+        *s = Some(Joint3D {
+            position_m: [2.0 + 0.01 * i as f64, 2.0 + 0.05 * j as f64, 0.1 * j as f64],
+            covariance_m2: [[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 1e-4]],
+            confidence: 0.9,
+        });
     }
     p
 }
@@ -74,7 +78,9 @@ fn bench(c: &mut Criterion) {
         c.bench_function(&format!("activity_window_int8_h{hidden}"), |b| b.iter(|| black_box(q.window(black_box(&x)))));
         if hidden == 64 || hidden == 500 {
             let mut f = Network::float(&m);
-            c.bench_function(&format!("activity_window_float_h{hidden}"), |b| b.iter(|| black_box(f.window(black_box(&x)))));
+            c.bench_function(&format!("activity_window_float_h{hidden}"), |b| {
+                b.iter(|| black_box(f.window(black_box(&x))))
+            });
             c.bench_function(&format!("activity_stream_step_int8_h{hidden}"), |b| {
                 b.iter(|| {
                     q.step(black_box(&x[0]));

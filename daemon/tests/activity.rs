@@ -33,7 +33,8 @@ fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
 fn right_handed_share(clips: &[MotionClip]) -> f64 {
     let (mut ok, mut n) = (0.0f64, 0.0f64);
     for f in clips.iter().flat_map(|c| &c.frames) {
-        let (Some(ls), Some(rs), Some(la), Some(lt), Some(ra), Some(rt)) = (f[1], f[2], f[11], f[13], f[12], f[14]) else {
+        let (Some(ls), Some(rs), Some(la), Some(lt), Some(ra), Some(rt)) = (f[1], f[2], f[11], f[13], f[12], f[14])
+        else {
             continue;
         };
         let fwd = [lt[0] - la[0] + rt[0] - ra[0], lt[1] - la[1] + rt[1] - ra[1]];
@@ -76,7 +77,8 @@ fn utkinect_importer_on_the_real_set() {
     // Its one NaN range parses as unusable (it belongs to an absent sequence here).
     let text = std::fs::read_to_string(dir.join("actionLabel.txt")).unwrap();
     let labels = utkinect::parse_labels(&dir.join("actionLabel.txt"), &text).unwrap();
-    let nan: Vec<_> = labels.iter().flat_map(|(s, a)| a.iter().filter(|r| r.1.is_none()).map(move |r| (s, &r.0))).collect();
+    let nan: Vec<_> =
+        labels.iter().flat_map(|(s, a)| a.iter().filter(|r| r.1.is_none()).map(move |r| (s, &r.0))).collect();
     assert_eq!(nan.len(), 1, "{nan:?}");
     assert_eq!(nan[0].1, "carry");
     assert!(l.clips.len() >= 150, "{} clips", l.clips.len());
@@ -145,12 +147,25 @@ fn bad_labels_short_clips_and_empty_classes() {
 #[test]
 fn short_clips_are_padded_or_refused() {
     let frame: Positions = [Some([0.0, 0.0, 1.0]); NUM_JOINTS];
-    let clip = |n: usize| MotionClip { source: "t".into(), subject: "s".into(), label: "walk".into(), fps: 30.0, frames: vec![frame; n] };
+    let clip = |n: usize| MotionClip {
+        source: "t".into(),
+        subject: "s".into(),
+        label: "walk".into(),
+        fps: 30.0,
+        frames: vec![frame; n],
+    };
     assert!(dataset::pad(clip(dataset::MIN_FRAMES - 1)).unwrap_err().contains("fewer than"));
     assert_eq!(dataset::pad(clip(60)).unwrap().frames.len(), WINDOW);
     assert_eq!(dataset::pad(clip(150)).unwrap().frames.len(), 150);
     // Windows: 100 frames, hop 20.
-    let s = Sequence { subject: "s".into(), source: "t".into(), class: 0, synthetic: false, cameras: 4, features: vec![0.0; 180 * NUM_FEATURES] };
+    let s = Sequence {
+        subject: "s".into(),
+        source: "t".into(),
+        class: 0,
+        synthetic: false,
+        cameras: 4,
+        features: vec![0.0; 180 * NUM_FEATURES],
+    };
     assert_eq!(s.window_starts().collect::<Vec<_>>(), vec![0, 20, 40, 60, 80]);
     let s = Sequence { features: vec![0.0; 99 * NUM_FEATURES], ..s };
     assert_eq!(s.window_starts().count(), 0);
@@ -168,9 +183,17 @@ fn tiny_training_is_deterministic_and_learns() {
             features[t * NUM_FEATURES] = ((t as f32 + k as f32) * freq).sin();
             features[t * NUM_FEATURES + 1] = 0.1 * k as f32;
         }
-        seqs.push(Sequence { subject: format!("x:{}", k % 6), source: format!("t{k}"), class: class as u8, synthetic: false, cameras: 4, features });
+        seqs.push(Sequence {
+            subject: format!("x:{}", k % 6),
+            source: format!("t{k}"),
+            class: class as u8,
+            synthetic: false,
+            cameras: 4,
+            features,
+        });
     }
-    let all: Vec<(usize, usize)> = seqs.iter().enumerate().flat_map(|(i, s)| s.window_starts().map(move |w| (i, w))).collect();
+    let all: Vec<(usize, usize)> =
+        seqs.iter().enumerate().flat_map(|(i, s)| s.window_starts().map(move |w| (i, w))).collect();
     let cfg = TrainConfig { hidden: 8, epochs: 25, patience: 100, batch: 8, lr: 1e-2, dropout: 0.5, seed: 3 };
     let a = train(&seqs, &all, &all, &cfg, |_, _, _| {}).unwrap();
     let b = train(&seqs, &all, &all, &cfg, |_, _, _| {}).unwrap();

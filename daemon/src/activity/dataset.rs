@@ -156,10 +156,14 @@ pub fn load(sources: &[Source], seed: u64, require_all: bool) -> Result<(Vec<Lab
         clips.push(LabelledClip { clip, class: of(a), synthetic: true });
     }
     for a in CLASSES {
-        let (r, s) = clips.iter().filter(|c| c.class == of(a)).fold((0, 0), |(r, s), c| if c.synthetic { (r, s + 1) } else { (r + 1, s) });
+        let (r, s) = clips
+            .iter()
+            .filter(|c| c.class == of(a))
+            .fold((0, 0), |(r, s), c| if c.synthetic { (r, s + 1) } else { (r + 1, s) });
         report.clips.insert(a.name().to_owned(), (r, s));
     }
-    let empty: Vec<&'static str> = CLASSES.iter().filter(|a| report.clips[a.name()] == (0, 0)).map(|a| a.name()).collect();
+    let empty: Vec<&'static str> =
+        CLASSES.iter().filter(|a| report.clips[a.name()] == (0, 0)).map(|a| a.name()).collect();
     if require_all && !empty.is_empty() {
         return Err(DatasetError::EmptyClass(empty));
     }
@@ -257,13 +261,16 @@ pub fn place(clip: &MotionClip, rng: &mut Rng) -> Vec<Positions> {
     let (s, c) = heading.sin_cos();
     clip.frames
         .iter()
-        .map(|f| f.map(|p| p.map(|p| [x + c * (p[0] - cx) - s * (p[1] - cy), y + s * (p[0] - cx) + c * (p[1] - cy), p[2]])))
+        .map(|f| {
+            f.map(|p| p.map(|p| [x + c * (p[0] - cx) - s * (p[1] - cy), y + s * (p[0] - cx) + c * (p[1] - cy), p[2]]))
+        })
         .collect()
 }
 
 /// Sees one placed clip with `rig` (a subset of the lab's cameras) and returns its features.
 pub fn observe(frames: &[Positions], rig: &Rig, seed: u64) -> Vec<f32> {
-    let mut sim = Simulator::new(SimConfig { noise_px: SIM_NOISE_PX, dropout: SIM_DROPOUT, outliers: SIM_OUTLIERS, seed });
+    let mut sim =
+        Simulator::new(SimConfig { noise_px: SIM_NOISE_PX, dropout: SIM_DROPOUT, outliers: SIM_OUTLIERS, seed });
     let mut rng = Rng::new(seed ^ 0x0CC1_0DE);
     let mut out = Vec::with_capacity(frames.len() * NUM_FEATURES);
     let period_ns = 1e9 / BOX_FPS;
@@ -308,7 +315,10 @@ pub fn prepare(clips: &[LabelledClip], cfg: PrepConfig, threads: usize, bar: &in
     bar.set_length(jobs.len() as u64);
     let run = |&(ci, p): &(usize, usize)| {
         let lc = &clips[ci];
-        let seed = cfg.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((ci as u64) << 20) ^ (p as u64) ^ ((cfg.cameras as u64) << 50);
+        let seed = cfg.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            ^ ((ci as u64) << 20)
+            ^ (p as u64)
+            ^ ((cfg.cameras as u64) << 50);
         let mut rng = Rng::new(seed);
         let frames = place(&lc.clip, &mut rng);
         let mut idx: Vec<usize> = (0..full.cameras.len()).collect();
@@ -333,7 +343,10 @@ pub fn prepare(clips: &[LabelledClip], cfg: PrepConfig, threads: usize, bar: &in
     let threads = threads.max(1);
     let mut out: Vec<Option<Sequence>> = vec![None; jobs.len()];
     std::thread::scope(|s| {
-        let chunks: Vec<_> = out.chunks_mut(jobs.len().div_ceil(threads).max(1)).zip(jobs.chunks(jobs.len().div_ceil(threads).max(1))).collect();
+        let chunks: Vec<_> = out
+            .chunks_mut(jobs.len().div_ceil(threads).max(1))
+            .zip(jobs.chunks(jobs.len().div_ceil(threads).max(1)))
+            .collect();
         for (slots, js) in chunks {
             s.spawn(move || {
                 for (slot, j) in slots.iter_mut().zip(js) {

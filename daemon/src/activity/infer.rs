@@ -306,8 +306,7 @@ mod tests {
         let mut rng = Rng::new(4);
         let mut worst = 0.0f32;
         for _ in 0..20 {
-            let frames: Vec<FeatureVec> =
-                (0..WINDOW).map(|_| std::array::from_fn(|_| rng.normal() as f32)).collect();
+            let frames: Vec<FeatureVec> = (0..WINDOW).map(|_| std::array::from_fn(|_| rng.normal() as f32)).collect();
             let (a, b) = (q.window(&frames), f.window(&frames));
             assert!((a.iter().sum::<f32>() - 1.0).abs() < 1e-4);
             for k in 0..NUM_CLASSES {

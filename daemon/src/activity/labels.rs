@@ -29,7 +29,9 @@ pub enum Mapped {
 
 /// An unknown label.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{source_name}: label `{label}` is not in the label table (activity/labels.rs); name the class it belongs to, or rename the folder to a class name")]
+#[error(
+    "{source_name}: label `{label}` is not in the label table (activity/labels.rs); name the class it belongs to, or rename the folder to a class name"
+)]
 pub struct UnknownLabel {
     /// The label.
     pub label: String,
@@ -54,9 +56,9 @@ pub fn map(label: &str, source: &str) -> Result<Mapped, UnknownLabel> {
             Mapped::Class(Standing)
         }
         "standUp" => Mapped::Excluded("a transition between sitting and standing"),
-        "throw" | "highThrow" | "run" | "highArmWave" | "horizontalArmWave" | "handCatch" | "forwardPunch" | "drawX"
-        | "drawTick" | "drawCircle" | "twoHandWave" | "sideBoxing" | "forwardKick" | "sideKick" | "tennisSwing"
-        | "tennisServe" | "golfSwing" => Mapped::Excluded("not one of the ten construction activities"),
+        "throw" | "highThrow" | "run" | "highArmWave" | "horizontalArmWave" | "handCatch" | "forwardPunch"
+        | "drawX" | "drawTick" | "drawCircle" | "twoHandWave" | "sideBoxing" | "forwardKick" | "sideKick"
+        | "tennisSwing" | "tennisServe" | "golfSwing" => Mapped::Excluded("not one of the ten construction activities"),
         _ => return Err(UnknownLabel { label: label.to_owned(), source_name: source.to_owned() }),
     };
     Ok(m)

@@ -149,7 +149,8 @@ pub fn pr_svg(s: &[Scored]) -> String {
         (w - 160.0) / 2.0,
         h - 10.0
     );
-    let colours = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
+    let colours =
+        ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"];
     for c in 0..NUM_CLASSES {
         let curve = pr_curve(s, c);
         if curve.is_empty() {
@@ -159,7 +160,12 @@ pub fn pr_svg(s: &[Scored]) -> String {
             .iter()
             .map(|(r, p)| format!("{:.1},{:.1}", pad + r * (w - 160.0 - pad), (h - pad) - p * (h - 2.0 * pad)))
             .collect();
-        let _ = write!(out, "<polyline fill='none' stroke='{}' stroke-width='1.5' points='{}'/>", colours[c], pts.join(" "));
+        let _ = write!(
+            out,
+            "<polyline fill='none' stroke='{}' stroke-width='1.5' points='{}'/>",
+            colours[c],
+            pts.join(" ")
+        );
         let _ = write!(
             out,
             "<rect x='{}' y='{}' width='10' height='10' fill='{}'/><text x='{}' y='{}'>{}</text>",

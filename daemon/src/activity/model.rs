@@ -157,7 +157,9 @@ pub enum ModelError {
         path: String,
     },
     /// A version this build does not read.
-    #[error("{path}: model format version {found}, this build reads version {FORMAT_VERSION}; retrain with `hrc-guard train`")]
+    #[error(
+        "{path}: model format version {found}, this build reads version {FORMAT_VERSION}; retrain with `hrc-guard train`"
+    )]
     Version {
         /// The file.
         path: String,
@@ -312,9 +314,20 @@ impl ModelFile {
             }
         }
         let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
-        if ![&w.lstm_w, &w.lstm_b, &w.d1_w, &w.d1_b, &w.d2_w, &w.d2_b, &w.out_w, &w.out_b, &self.feature_mean, &self.feature_inv_std]
-            .iter()
-            .all(|v| finite(v))
+        if ![
+            &w.lstm_w,
+            &w.lstm_b,
+            &w.d1_w,
+            &w.d1_b,
+            &w.d2_w,
+            &w.d2_b,
+            &w.out_w,
+            &w.out_b,
+            &self.feature_mean,
+            &self.feature_inv_std,
+        ]
+        .iter()
+        .all(|v| finite(v))
         {
             return Err("a weight or normalisation value is not finite".into());
         }

@@ -197,7 +197,11 @@ pub fn measuring(src: &MotionClip, rng: &mut Rng) -> MotionClip {
                 // Keep the hand within reach.
                 let reach = sub(wrist, shoulder);
                 let r = norm(reach);
-                let wrist = if r > 0.97 * (upper + fore) { add(shoulder, mul(reach, 0.97 * (upper + fore) / r)) } else { wrist };
+                let wrist = if r > 0.97 * (upper + fore) {
+                    add(shoulder, mul(reach, 0.97 * (upper + fore) / r))
+                } else {
+                    wrist
+                };
                 let elbow = ik(shoulder, wrist, upper, fore, add([0.0, 0.0, -1.0], mul(left, side * 0.5)));
                 out[el] = Some(elbow);
                 out[wr] = Some(wrist);
@@ -241,13 +245,18 @@ pub fn climbing_ladder(src: &MotionClip, rng: &mut Rng) -> MotionClip {
             }
             // Feet: how far ahead of the pelvis the real step put each foot becomes its lift.
             let mut ahead = [0.0; 2];
-            for (i, (hip_j, knee_j, ank_j, toe_j)) in [(7usize, 9usize, 11usize, 13usize), (8, 10, 12, 14)].into_iter().enumerate() {
+            for (i, (hip_j, knee_j, ank_j, toe_j)) in
+                [(7usize, 9usize, 11usize, 13usize), (8, 10, 12, 14)].into_iter().enumerate()
+            {
                 let (Some(hip), Some(ank)) = (out[hip_j], f[ank_j]) else { continue };
                 let a = (ank[0] - pelvis[0]) * dir[0] + (ank[1] - pelvis[1]) * dir[1];
                 ahead[i] = a;
                 let lift = (a + 0.1).max(0.0) * 1.2;
                 let side = (ank[0] - pelvis[0]) * left[0] + (ank[1] - pelvis[1]) * left[1];
-                let ankle = add(add([new_pelvis[0], new_pelvis[1], new_pelvis[2] - thigh - shin + 0.05 + lift], mul(dir, 0.12)), mul(left, side));
+                let ankle = add(
+                    add([new_pelvis[0], new_pelvis[1], new_pelvis[2] - thigh - shin + 0.05 + lift], mul(dir, 0.12)),
+                    mul(left, side),
+                );
                 let knee = ik(hip, ankle, thigh, shin, dir);
                 out[knee_j] = Some(knee);
                 out[ank_j] = Some(ankle);
@@ -258,10 +267,15 @@ pub fn climbing_ladder(src: &MotionClip, rng: &mut Rng) -> MotionClip {
             for (sh, el, wr, reach_up, side) in [(1usize, 3usize, 5usize, -phase, 1.0f64), (2, 4, 6, phase, -1.0)] {
                 let Some(shoulder) = out[sh] else { continue };
                 let up = 0.15 + 0.3 * (0.5 + 0.5 * reach_up);
-                let wrist = add(add([shoulder[0], shoulder[1], shoulder[2] + up], mul(dir, 0.35)), mul(left, side * -0.05));
+                let wrist =
+                    add(add([shoulder[0], shoulder[1], shoulder[2] + up], mul(dir, 0.35)), mul(left, side * -0.05));
                 let reach = sub(wrist, shoulder);
                 let r = norm(reach);
-                let wrist = if r > 0.97 * (upper + fore) { add(shoulder, mul(reach, 0.97 * (upper + fore) / r)) } else { wrist };
+                let wrist = if r > 0.97 * (upper + fore) {
+                    add(shoulder, mul(reach, 0.97 * (upper + fore) / r))
+                } else {
+                    wrist
+                };
                 out[el] = Some(ik(shoulder, wrist, upper, fore, add([0.0, 0.0, -1.0], mul(left, side))));
                 out[wr] = Some(wrist);
             }

@@ -173,12 +173,19 @@ pub fn normalisation(seqs: &[Sequence], windows: &[(usize, usize)]) -> (Vec<f32>
     }
     let n = f64::max(n, 1.0);
     let mean: Vec<f32> = sum.iter().map(|s| (s / n) as f32).collect();
-    let inv: Vec<f32> =
-        (0..NUM_FEATURES).map(|k| (1.0 / ((sq[k] / n - (sum[k] / n).powi(2)).max(0.0).sqrt().max(1e-2))) as f32).collect();
+    let inv: Vec<f32> = (0..NUM_FEATURES)
+        .map(|k| (1.0 / ((sq[k] / n - (sum[k] / n).powi(2)).max(0.0).sqrt().max(1e-2))) as f32)
+        .collect();
     (mean, inv)
 }
 
-fn batch_tensor(seqs: &[Sequence], ws: &[(usize, usize)], mean: &[f32], inv: &[f32], dev: &Device) -> candle_core::Result<Tensor> {
+fn batch_tensor(
+    seqs: &[Sequence],
+    ws: &[(usize, usize)],
+    mean: &[f32],
+    inv: &[f32],
+    dev: &Device,
+) -> candle_core::Result<Tensor> {
     let mut data = Vec::with_capacity(ws.len() * WINDOW * NUM_FEATURES);
     for &(i, s) in ws {
         for row in seqs[i].window(s).chunks_exact(NUM_FEATURES) {
@@ -188,7 +195,13 @@ fn batch_tensor(seqs: &[Sequence], ws: &[(usize, usize)], mean: &[f32], inv: &[f
     Tensor::from_vec(data, (ws.len(), WINDOW, NUM_FEATURES), dev)
 }
 
-fn accuracy(p: &Params, seqs: &[Sequence], ws: &[(usize, usize)], mean: &[f32], inv: &[f32]) -> candle_core::Result<f64> {
+fn accuracy(
+    p: &Params,
+    seqs: &[Sequence],
+    ws: &[(usize, usize)],
+    mean: &[f32],
+    inv: &[f32],
+) -> candle_core::Result<f64> {
     if ws.is_empty() {
         return Ok(0.0);
     }

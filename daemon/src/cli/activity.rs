@@ -50,6 +50,10 @@ pub struct TrainArgs {
     /// Windows per batch.
     #[arg(long, default_value_t = 32)]
     pub batch: usize,
+    /// Train on every k-th training window only (neighbouring windows overlap by 80 %; 2 halves the
+    /// time per epoch at little cost).
+    #[arg(long, default_value_t = 1)]
+    pub train_stride: usize,
     /// Random placements of each clip in the lab per camera count.
     #[arg(long, default_value_t = 3)]
     pub placements: usize,
@@ -115,7 +119,12 @@ fn load_and_prepare(
     cache_dir: Option<&std::path::Path>,
 ) -> Result<(Vec<LabelledClip>, Vec<Sequence>, dataset::LoadReport)> {
     let (clips, report) = dataset::load(data, seed, true).context("loading the labelled data")?;
-    tracing::info!(clips = clips.len(), excluded = report.excluded.len(), too_short = report.too_short.len(), "clips loaded");
+    tracing::info!(
+        clips = clips.len(),
+        excluded = report.excluded.len(),
+        too_short = report.too_short.len(),
+        "clips loaded"
+    );
     let mut seqs = Vec::new();
     for &c in cameras {
         let bar = progress(0, &format!("placing, simulating and fusing ({c} camera{})", if c == 1 { "" } else { "s" }));
@@ -134,7 +143,11 @@ fn rows(seq: &Sequence, start: usize) -> impl Iterator<Item = &FeatureVec> {
 pub fn score<M: MatVec>(net: &mut Network<M>, seqs: &[Sequence], windows: &[(usize, usize)]) -> Vec<Scored> {
     windows
         .iter()
-        .map(|&(i, s)| Scored { truth: seqs[i].class as usize, probs: net.window(rows(&seqs[i], s)), synthetic: seqs[i].synthetic })
+        .map(|&(i, s)| Scored {
+            truth: seqs[i].class as usize,
+            probs: net.window(rows(&seqs[i], s)),
+            synthetic: seqs[i].synthetic,
+        })
         .collect()
 }
 
@@ -160,7 +173,9 @@ pub fn run_train(a: TrainArgs) -> Result<()> {
     let t0 = Instant::now();
     let (_, seqs, report) = load_and_prepare(&a.data, &a.cameras, a.placements, a.seed, a.threads, cache(&a.cache))?;
     let prep_s = t0.elapsed().as_secs_f64();
-    let split = split_of(a.split, &seqs, a.seed);
+    let mut split = split_of(a.split, &seqs, a.seed);
+    let stride = a.train_stride.max(1);
+    split.train = split.train.iter().copied().enumerate().filter(|(i, _)| i % stride == 0).map(|(_, w)| w).collect();
     if split.train.is_empty() || split.test.is_empty() {
         bail!("the split left no training or no test window ({} sequences)", seqs.len());
     }
@@ -177,6 +192,7 @@ pub fn run_train(a: TrainArgs) -> Result<()> {
     let t1 = Instant::now();
     let trained = train(&seqs, &split.train, &split.val, &cfg, |_, loss, acc| {
         bar.set_message(format!("training (loss {loss:.3}, val {:.1} %)", acc * 100.0));
+        tracing::info!(loss, val_accuracy = acc, "epoch done");
         bar.inc(1);
     })
     .map_err(|e| anyhow::anyhow!("training: {e}"))?;
@@ -255,11 +271,14 @@ pub fn run_eval(a: EvalActivityArgs) -> Result<()> {
     }
     match (model.input, a.cameras) {
         (InputKind::Camera2D, c) if c != 1 => bail!("{}: a one-camera (2D) model; pass --cameras 1", a.model.display()),
-        (InputKind::Fused3D, 1) => bail!("{}: a fused-3D model needs 2-4 cameras; use a 2D model for --cameras 1", a.model.display()),
+        (InputKind::Fused3D, 1) => {
+            bail!("{}: a fused-3D model needs 2-4 cameras; use a 2D model for --cameras 1", a.model.display())
+        }
         _ => {}
     }
     let p = &model.provenance;
-    let (_, seqs, _) = load_and_prepare(&a.data, &[a.cameras], p.placements.max(1), p.seed, a.threads, cache(&a.cache))?;
+    let (_, seqs, _) =
+        load_and_prepare(&a.data, &[a.cameras], p.placements.max(1), p.seed, a.threads, cache(&a.cache))?;
     let windows: Vec<(usize, usize)> = seqs
         .iter()
         .enumerate()
@@ -267,7 +286,10 @@ pub fn run_eval(a: EvalActivityArgs) -> Result<()> {
         .flat_map(|(i, s)| s.window_starts().map(move |w| (i, w)))
         .collect();
     if windows.is_empty() {
-        bail!("no window to score: none of the model's test subjects {:?} is in the data (pass --all-subjects?)", p.test_subjects);
+        bail!(
+            "no window to score: none of the model's test subjects {:?} is in the data (pass --all-subjects?)",
+            p.test_subjects
+        );
     }
     let t0 = Instant::now();
     let int8 = score(&mut Network::int8(&model), &seqs, &windows);
@@ -303,7 +325,13 @@ pub fn run_eval(a: EvalActivityArgs) -> Result<()> {
         );
         for (c, name) in CLASSES.iter().map(|c| c.name()).enumerate() {
             let pc = &doc["per_class"][name];
-            println!("  {name:<17} P {:.2} R {:.2} F1 {:.2} n {}", pc["precision"].as_f64().unwrap_or(0.0), pc["recall"].as_f64().unwrap_or(0.0), pc["f1"].as_f64().unwrap_or(0.0), doc["confusion"][c].as_array().map_or(0, |r| r.iter().filter_map(|v| v.as_u64()).sum::<u64>()));
+            println!(
+                "  {name:<17} P {:.2} R {:.2} F1 {:.2} n {}",
+                pc["precision"].as_f64().unwrap_or(0.0),
+                pc["recall"].as_f64().unwrap_or(0.0),
+                pc["f1"].as_f64().unwrap_or(0.0),
+                doc["confusion"][c].as_array().map_or(0, |r| r.iter().filter_map(|v| v.as_u64()).sum::<u64>())
+            );
         }
         println!("wrote {} and {}", png.display(), svg.display());
     }

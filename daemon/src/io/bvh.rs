@@ -150,7 +150,11 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh, DataError> {
                 stack.pop().ok_or_else(|| err("unbalanced `}`"))?;
             }
             "OFFSET" => {
-                let o = [num(tokens.next(), "bad OFFSET")?, num(tokens.next(), "bad OFFSET")?, num(tokens.next(), "bad OFFSET")?];
+                let o = [
+                    num(tokens.next(), "bad OFFSET")?,
+                    num(tokens.next(), "bad OFFSET")?,
+                    num(tokens.next(), "bad OFFSET")?,
+                ];
                 if let Some(Some(j)) = stack.last() {
                     joints[*j].offset = Vector3::from(o);
                 }
@@ -196,8 +200,15 @@ pub fn parse(path: &Path, text: &str) -> Result<Bvh, DataError> {
     for f in 0..n {
         let mut row = Vec::with_capacity(per_frame);
         for c in 0..per_frame {
-            let v = tokens.next().ok_or_else(|| merr(format!("frame {f}: {c} of {per_frame} values, then the file ends")))?;
-            row.push(v.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| merr(format!("frame {f}: `{v}` is not a number")))?);
+            let v = tokens
+                .next()
+                .ok_or_else(|| merr(format!("frame {f}: {c} of {per_frame} values, then the file ends")))?;
+            row.push(
+                v.parse::<f64>()
+                    .ok()
+                    .filter(|v| v.is_finite())
+                    .ok_or_else(|| merr(format!("frame {f}: `{v}` is not a number")))?,
+            );
         }
         motion.push(row);
     }

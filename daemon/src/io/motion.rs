@@ -37,10 +37,8 @@ pub fn y_up_to_world(p: [f64; 3]) -> [f64; 3] {
 /// Shifts a clip vertically so that its lowest ankle/foot (5th percentile over frames) is on the floor
 /// (Z = 0): Kinect's origin is the sensor, not the floor.
 pub fn ground(frames: &mut [Positions]) {
-    let mut lows: Vec<f64> = frames
-        .iter()
-        .filter_map(|f| f[11..15].iter().flatten().map(|p| p[2]).min_by(f64::total_cmp))
-        .collect();
+    let mut lows: Vec<f64> =
+        frames.iter().filter_map(|f| f[11..15].iter().flatten().map(|p| p[2]).min_by(f64::total_cmp)).collect();
     if lows.is_empty() {
         return;
     }

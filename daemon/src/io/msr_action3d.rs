@@ -97,7 +97,11 @@ pub fn parse(path: &Path, text: &str) -> Result<Vec<Positions>, DataError> {
         rows.push(p);
     }
     if rows.len() % 20 != 0 {
-        return Err(DataError::content(path, "end of file", format!("{} joint lines, not a multiple of 20", rows.len())));
+        return Err(DataError::content(
+            path,
+            "end of file",
+            format!("{} joint lines, not a multiple of 20", rows.len()),
+        ));
     }
     Ok(rows.chunks(20).map(|c| std::array::from_fn(|j| c[MSR_JOINTS[j]])).collect())
 }

@@ -89,19 +89,35 @@ pub fn parse_labels(path: &Path, text: &str) -> Result<Labels, DataError> {
             None => out.push((line.to_owned(), Vec::new())),
             Some((label, range)) => {
                 let Some((_, actions)) = out.last_mut() else {
-                    return Err(DataError::content(path, format!("line {}", i + 1), "an action before any sequence name"));
+                    return Err(DataError::content(
+                        path,
+                        format!("line {}", i + 1),
+                        "an action before any sequence name",
+                    ));
                 };
                 let nums: Vec<&str> = range.split_whitespace().collect();
                 let range = match nums.as_slice() {
                     [a, b] => match (a.parse::<u64>(), b.parse::<u64>()) {
                         (Ok(a), Ok(b)) if a <= b => Some((a, b)),
                         (Ok(_), Ok(_)) => {
-                            return Err(DataError::content(path, format!("line {}", i + 1), "range ends before it starts"));
+                            return Err(DataError::content(
+                                path,
+                                format!("line {}", i + 1),
+                                "range ends before it starts",
+                            ));
                         }
                         _ if nums.iter().all(|n| n.eq_ignore_ascii_case("nan")) => None,
-                        _ => return Err(DataError::content(path, format!("line {}", i + 1), "range is not two frame ids")),
+                        _ => {
+                            return Err(DataError::content(
+                                path,
+                                format!("line {}", i + 1),
+                                "range is not two frame ids",
+                            ));
+                        }
                     },
-                    _ => return Err(DataError::content(path, format!("line {}", i + 1), "expected `label: first last`")),
+                    _ => {
+                        return Err(DataError::content(path, format!("line {}", i + 1), "expected `label: first last`"));
+                    }
                 };
                 actions.push((label.trim().to_owned(), range));
             }
