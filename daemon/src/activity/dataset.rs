@@ -271,7 +271,7 @@ pub fn place(clip: &MotionClip, rng: &mut Rng) -> Vec<Positions> {
 pub fn observe(frames: &[Positions], rig: &Rig, seed: u64) -> Vec<f32> {
     let mut sim =
         Simulator::new(SimConfig { noise_px: SIM_NOISE_PX, dropout: SIM_DROPOUT, outliers: SIM_OUTLIERS, seed });
-    let mut rng = Rng::new(seed ^ 0x0CC1_0DE);
+    let mut rng = Rng::new(seed ^ 0x00CC_10DE);
     let mut out = Vec::with_capacity(frames.len() * NUM_FEATURES);
     let period_ns = 1e9 / BOX_FPS;
     if rig.cameras.len() == 1 {
@@ -427,7 +427,7 @@ pub fn split_by_subject(seqs: &[Sequence], seed: u64) -> Split {
     for s in seqs {
         by_set.entry(s.subject.split(':').next().unwrap_or("")).or_default().insert(&s.subject);
     }
-    let mut rng = Rng::new(seed ^ 0x5B1_17);
+    let mut rng = Rng::new(seed ^ 0x0005_B117);
     let (mut test, mut val) = (BTreeSet::new(), BTreeSet::new());
     for subjects in by_set.values() {
         let mut v: Vec<&str> = subjects.iter().copied().collect();

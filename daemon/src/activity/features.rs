@@ -91,8 +91,8 @@ impl Features3D {
             let r = rot([p[0] - q[0], p[1] - q[1]]);
             // A little smoothing: the fused pelvis jitters by millimetres, which at 30 Hz is cm/s.
             let v = [r[0] * self.fps, r[1] * self.fps, (p[2] - q[2]) * self.fps];
-            for k in 0..3 {
-                self.vel[k] = 0.5 * self.vel[k] + 0.5 * v[k].clamp(-5.0, 5.0);
+            for (s, v) in self.vel.iter_mut().zip(v) {
+                *s = 0.5 * *s + 0.5 * v.clamp(-5.0, 5.0);
             }
         }
         for k in 0..3 {

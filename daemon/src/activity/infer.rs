@@ -120,8 +120,8 @@ impl<M: MatVec> Network<M> {
     /// One LSTM step on one frame's raw features.
     pub fn step(&mut self, x: &FeatureVec) {
         let h = self.hidden;
-        for k in 0..NUM_FEATURES {
-            self.xh[k] = (x[k] - self.mean[k]) * self.inv_std[k];
+        for (((o, v), m), k) in self.xh.iter_mut().zip(x).zip(&self.mean).zip(&self.inv_std) {
+            *o = (v - m) * k;
         }
         for r in 0..self.lstm_w.rows() {
             self.z[r] = self.lstm_w.row_dot(r, &self.xh) + self.lstm_b[r];

@@ -116,10 +116,10 @@ pub fn confusion_png(s: &[Scored], path: &Path) -> Result<(), image::ImageError>
     let cell = 40u32;
     let size = cell * NUM_CLASSES as u32;
     let mut img = image::RgbImage::new(size, size);
-    for r in 0..NUM_CLASSES {
-        let total: usize = m[r].iter().sum();
-        for c in 0..NUM_CLASSES {
-            let f = if total > 0 { m[r][c] as f64 / total as f64 } else { 0.0 };
+    for (r, row) in m.iter().enumerate() {
+        let total: usize = row.iter().sum();
+        for (c, n) in row.iter().enumerate() {
+            let f = if total > 0 { *n as f64 / total as f64 } else { 0.0 };
             let colour = image::Rgb([(255.0 * (1.0 - f)) as u8, (255.0 * (1.0 - 0.6 * f)) as u8, 255]);
             for y in 0..cell {
                 for x in 0..cell {

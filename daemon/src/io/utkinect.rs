@@ -116,7 +116,11 @@ pub fn parse_labels(path: &Path, text: &str) -> Result<Labels, DataError> {
                         }
                     },
                     _ => {
-                        return Err(DataError::content(path, format!("line {}", i + 1), "expected `label: first last`"));
+                        return Err(DataError::content(
+                            path,
+                            format!("line {}", i + 1),
+                            "expected `label: first last`",
+                        ));
                     }
                 };
                 actions.push((label.trim().to_owned(), range));
