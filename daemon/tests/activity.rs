@@ -212,3 +212,53 @@ fn tiny_training_is_deterministic_and_learns() {
         .count();
     assert!(right as f64 / all.len() as f64 > 0.9, "int8 accuracy {right}/{}", all.len());
 }
+
+#[test]
+fn eval_activity_cli_json_and_bad_model_file() {
+    let bin = env!("CARGO_BIN_EXE_hrc-guard");
+    let tmp = tempfile::tempdir().unwrap();
+    let bad = tmp.path().join("bad.postcard");
+    std::fs::write(&bad, b"HRCACTv\0\x01\0\0\0garbage").unwrap();
+    let out = std::process::Command::new(bin)
+        .args(["eval", "activity", "--model", bad.to_str().unwrap(), "--data", "msr:/nonexistent", "--json"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.postcard") && err.contains("corrupt model file"), "{err}");
+    assert!(out.stdout.is_empty());
+    let Some(msr) = shared("msr-action3d") else { return };
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/models/activity-v1.postcard");
+    let out = std::process::Command::new(bin)
+        .args(["eval", "activity", "--model", model.to_str().unwrap()])
+        .arg("--data")
+        .arg(format!("msr:{}", msr.display()))
+        .args(["--cameras", "4", "--json", "--report"])
+        .arg(tmp.path())
+        .arg("--cache")
+        .arg(tmp.path().join("cache"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("exactly one JSON document");
+    for key in [
+        "classes",
+        "accuracy",
+        "macro_precision",
+        "macro_recall",
+        "macro_f1",
+        "per_class",
+        "confusion",
+        "windows",
+        "real_windows",
+        "accuracy_real",
+        "accuracy_synthetic",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key}");
+    }
+    assert_eq!(v["confusion"].as_array().unwrap().len(), 10);
+    assert!(v["windows"].as_u64().unwrap() > 0);
+    // int8 within 1 percentage point of float.
+    assert!((v["accuracy"].as_f64().unwrap() - v["accuracy_float"].as_f64().unwrap()).abs() <= 0.01);
+    assert!(tmp.path().join("confusion-4cam.png").is_file() && tmp.path().join("pr-curves-4cam.svg").is_file());
+}

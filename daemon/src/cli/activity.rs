@@ -117,8 +117,9 @@ fn load_and_prepare(
     seed: u64,
     threads: usize,
     cache_dir: Option<&std::path::Path>,
+    require_all: bool,
 ) -> Result<(Vec<LabelledClip>, Vec<Sequence>, dataset::LoadReport)> {
-    let (clips, report) = dataset::load(data, seed, true).context("loading the labelled data")?;
+    let (clips, report) = dataset::load(data, seed, require_all).context("loading the labelled data")?;
     tracing::info!(
         clips = clips.len(),
         excluded = report.excluded.len(),
@@ -171,7 +172,8 @@ pub fn run_train(a: TrainArgs) -> Result<()> {
         bail!("--hidden must be 1-4096 and --epochs, --batch, --placements at least 1");
     }
     let t0 = Instant::now();
-    let (_, seqs, report) = load_and_prepare(&a.data, &a.cameras, a.placements, a.seed, a.threads, cache(&a.cache))?;
+    let (_, seqs, report) =
+        load_and_prepare(&a.data, &a.cameras, a.placements, a.seed, a.threads, cache(&a.cache), true)?;
     let prep_s = t0.elapsed().as_secs_f64();
     let mut split = split_of(a.split, &seqs, a.seed);
     let stride = a.train_stride.max(1);
@@ -278,7 +280,7 @@ pub fn run_eval(a: EvalActivityArgs) -> Result<()> {
     }
     let p = &model.provenance;
     let (_, seqs, _) =
-        load_and_prepare(&a.data, &[a.cameras], p.placements.max(1), p.seed, a.threads, cache(&a.cache))?;
+        load_and_prepare(&a.data, &[a.cameras], p.placements.max(1), p.seed, a.threads, cache(&a.cache), false)?;
     let windows: Vec<(usize, usize)> = seqs
         .iter()
         .enumerate()
