@@ -33,7 +33,7 @@ pub struct TrainConfig {
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        TrainConfig { hidden: 64, epochs: 100, patience: 15, batch: 32, lr: 2e-4, dropout: 0.5, seed: 1 }
+        TrainConfig { hidden: 16, epochs: 100, patience: 15, batch: 32, lr: 2e-4, dropout: 0.5, seed: 1 }
     }
 }
 

@@ -35,8 +35,8 @@ pub struct TrainArgs {
     /// Camera counts to train on, e.g. `2,3,4` (fused 3D) or `1` (one camera's 2D joints).
     #[arg(long, value_delimiter = ',', default_value = "2,3,4")]
     pub cameras: Vec<usize>,
-    /// LSTM units (the paper's 500).
-    #[arg(long, default_value_t = 64)]
+    /// LSTM units (the paper's 500; 16 measured best for the box, see the README).
+    #[arg(long, default_value_t = 16)]
     pub hidden: usize,
     /// Epochs at most (the paper's 100).
     #[arg(long, default_value_t = 100)]
