@@ -2,6 +2,7 @@
 //! JSON document on stdout; logs go to stderr. Errors are reported once, at this edge, with
 //! their chain of causes.
 
+mod activity;
 pub mod calibrate;
 mod can_monitor;
 mod config_cmd;
@@ -47,6 +48,8 @@ pub enum Command {
     CanMonitor(can_monitor::CanMonitorArgs),
     /// Inject a fault and time the outputs' way to STOP (virtual-hardware tests, commissioning).
     MeasureReaction(measure::MeasureArgs),
+    /// Train the activity model from labelled recordings (placed in the virtual lab, fused).
+    Train(activity::TrainArgs),
 }
 
 /// Runs the binary; the exit code is 0 on success, 1 on an error, 2 on a usage error.
@@ -73,6 +76,7 @@ pub fn main() -> std::process::ExitCode {
         Command::Run(a) => run::run(a),
         Command::CanMonitor(a) => can_monitor::run(a),
         Command::MeasureReaction(a) => measure::run(a),
+        Command::Train(a) => activity::run_train(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
