@@ -54,9 +54,18 @@ fn default_frozen_frames() -> u32 {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Pose2dConfig {
-    /// "absent" (no 2D stage: the engine sees the model missing and holds STOP) or "recorded"
-    /// (replays recorded per-camera 2D detections onto the live frame sets).
+    /// "blazepose" (the pose model on the live frames), "absent" (no 2D stage: the engine sees
+    /// the model missing and holds STOP) or "recorded" (replays recorded per-camera 2D detections
+    /// onto the live frame sets; commissioning and tests).
     pub stage: String,
+    /// For "blazepose": libonnxruntime.so (default: the provisioning cache, or
+    /// $HRC_GUARD_ONNXRUNTIME).
+    #[serde(default)]
+    pub onnxruntime: Option<PathBuf>,
+    /// For "blazepose": the folder with the two ONNX models (default: the provisioning cache, or
+    /// $HRC_GUARD_MODELS_DIR).
+    #[serde(default)]
+    pub models_dir: Option<PathBuf>,
     /// For "recorded": OpenPose JSON folders, one per camera, named like the cameras.
     pub detections: Option<PathBuf>,
     /// The rig calibration (Pose2Sim TOML), needed by fusion.
@@ -147,12 +156,17 @@ impl ApplianceConfig {
         }
         match self.pose2d.stage.as_str() {
             "absent" => {}
+            "blazepose" => {
+                if self.pose2d.calibration.is_none() {
+                    return Err("pose2d.stage = \"blazepose\" needs pose2d.calibration (fusion needs the rig)".into());
+                }
+            }
             "recorded" => {
                 if self.pose2d.detections.is_none() || self.pose2d.calibration.is_none() {
                     return Err("pose2d.stage = \"recorded\" needs pose2d.detections and pose2d.calibration".into());
                 }
             }
-            s => return Err(format!("pose2d.stage = \"{s}\": expected \"absent\" or \"recorded\"")),
+            s => return Err(format!("pose2d.stage = \"{s}\": expected \"blazepose\", \"absent\" or \"recorded\"")),
         }
         if !(16..=4096).contains(&self.fusion.particles_per_joint) {
             return Err(format!("fusion.particles_per_joint = {}: must be 16..=4096", self.fusion.particles_per_joint));

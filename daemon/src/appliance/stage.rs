@@ -1,8 +1,10 @@
-//! The 2D stage seam: per frame set, one 2D pose per camera. Two implementations today:
+//! The 2D stage seam: per frame set, one 2D pose per camera. Three implementations:
 //!
+//! - [`BlazePose`]: the real detector (issue 4's `pose2d`), one estimator per camera, on each
+//!   member's newest frame, tracking the ROI from frame to frame. An inference error ends it:
+//!   it reports itself absent from then on, and the engine holds STOP (model_missing).
 //! - [`Absent`]: no 2D model is installed. It reports itself absent, the engine sees
-//!   `model_present = false` (fault `model_missing`) and every output holds STOP. This is what
-//!   `hrc-guard run` does until the BlazePose stage (issue 4) plugs in here.
+//!   `model_present = false` (fault `model_missing`) and every output holds STOP.
 //! - [`Recorded`]: replays recorded per-camera 2D detections (OpenPose JSON, e.g. a field
 //!   recording) onto the live frame sets, forward then backward so the motion stays continuous.
 //!   It exercises everything downstream of the detector (sets, fusion, engine, outputs, faults)
@@ -13,8 +15,11 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
+use hal::frame::Frame;
+
 use crate::eval::real::Recording;
 use crate::io::openpose;
+use crate::pose2d::{Mode, PoseEstimator};
 use crate::safety::MAX_CAMERAS;
 use crate::skeleton::{EMPTY_POSE2D, Pose2D};
 
@@ -99,5 +104,77 @@ impl Pose2dStage for Recorded {
             self.forward = !self.forward;
         }
         self.next = if self.forward { self.next + 1 } else { self.next - 1 };
+    }
+}
+
+/// BlazePose on the live frames: one estimator (its own ONNX Runtime sessions and ROI tracking)
+/// and one frame buffer per camera, all made at start-up.
+pub struct BlazePose {
+    estimators: Vec<PoseEstimator>,
+    frames: Vec<Frame>,
+    failed: bool,
+}
+
+impl std::fmt::Debug for BlazePose {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BlazePose").field("cameras", &self.estimators.len()).field("failed", &self.failed).finish()
+    }
+}
+
+impl BlazePose {
+    /// Loads the models once per camera; `width` x `height` is the capture size.
+    pub fn load(
+        cfg: &crate::pose2d::runtime::Pose2dConfig,
+        cameras: usize,
+        width: u32,
+        height: u32,
+    ) -> Result<BlazePose> {
+        let mut estimators = Vec::with_capacity(cameras);
+        for c in 0..cameras {
+            estimators.push(PoseEstimator::new(cfg).with_context(|| format!("2D stage: BlazePose for camera {c}"))?);
+        }
+        Ok(BlazePose { estimators, frames: (0..cameras).map(|_| Frame::new(width, height)).collect(), failed: false })
+    }
+}
+
+impl Pose2dStage for BlazePose {
+    fn name(&self) -> &'static str {
+        "blazepose"
+    }
+    fn present(&self) -> bool {
+        !self.failed
+    }
+    fn detect(&mut self, set: &FrameSet, shared: &Shared, out: &mut [Pose2D; MAX_CAMERAS]) {
+        out.fill(EMPTY_POSE2D);
+        if self.failed {
+            return;
+        }
+        for c in 0..self.estimators.len().min(shared.cameras.len()) {
+            if set.members[c].is_none() {
+                continue;
+            }
+            // Copy out under the lock (same size: no allocation) so capture is never held up by
+            // inference.
+            {
+                let Ok(latest) = shared.cameras[c].latest.lock() else { continue };
+                let buf = &mut self.frames[c];
+                if latest.rgb.len() != buf.rgb.len() {
+                    continue;
+                }
+                buf.rgb.copy_from_slice(&latest.rgb);
+                buf.timestamp_ns = latest.timestamp_ns;
+                buf.sequence = latest.sequence;
+            }
+            match self.estimators[c].estimate(&self.frames[c], Mode::Tracking) {
+                Ok(Some(person)) => out[c] = person.pose2d(),
+                Ok(None) => {}
+                Err(e) => {
+                    tracing::error!("2D stage: BlazePose failed on camera {c}: {e}; holding STOP (model_missing)");
+                    self.failed = true;
+                    out.fill(EMPTY_POSE2D);
+                    return;
+                }
+            }
+        }
     }
 }

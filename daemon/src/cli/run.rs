@@ -12,7 +12,7 @@ use clap::Args;
 use crate::appliance::outputs::Outputs;
 use crate::appliance::pipeline::Pipeline;
 use crate::appliance::shared::Shared;
-use crate::appliance::stage::{Absent, Pose2dStage, Recorded};
+use crate::appliance::stage::{Absent, BlazePose, Pose2dStage, Recorded};
 use crate::appliance::{ApplianceConfig, capture, metrics, notify::Notifier};
 use crate::fusion::{FusionConfig, ParticleFilter};
 use crate::safety::config::GpioMode;
@@ -68,6 +68,14 @@ pub fn run(a: RunArgs) -> Result<()> {
                 dir.display()
             );
             Box::new(Recorded::load(dir, rig.as_ref().context("pose2d.calibration")?, &names)?)
+        }
+        "blazepose" => {
+            let pcfg = crate::pose2d::runtime::Pose2dConfig {
+                onnxruntime: cfg.pose2d.onnxruntime.clone(),
+                models_dir: cfg.pose2d.models_dir.clone(),
+                ..Default::default()
+            };
+            Box::new(BlazePose::load(&pcfg, names.len(), cfg.capture.width, cfg.capture.height)?)
         }
         _ => {
             tracing::warn!("2D stage: absent (no pose model installed): the engine holds STOP (model_missing)");
