@@ -30,19 +30,17 @@ pub const HOP: usize = 20;
 /// Number of classes.
 pub const NUM_CLASSES: usize = 10;
 
-/// The ten classes in the network's output order (DESIGN.md's order).
-pub const CLASSES: [Activity; NUM_CLASSES] = [
-    Activity::Standing,
-    Activity::Sitting,
-    Activity::Walking,
-    Activity::Lifting,
-    Activity::MovingObject,
-    Activity::Kneeling,
-    Activity::Hammering,
-    Activity::Measuring,
-    Activity::ClimbingLadder,
-    Activity::WorkingOverhead,
-];
+/// The ten classes in the network's output order (DESIGN.md's order): the safety engine's list
+/// without its `Unknown`.
+pub const CLASSES: [Activity; NUM_CLASSES] = {
+    let mut out = [Activity::Unknown; NUM_CLASSES];
+    let mut i = 0;
+    while i < NUM_CLASSES {
+        out[i] = Activity::ALL[i];
+        i += 1;
+    }
+    out
+};
 
 /// The output index of a class (`None` for `Unknown`).
 pub fn class_index(a: Activity) -> Option<usize> {
