@@ -391,40 +391,31 @@ fn intrinsics(images: &Path, board: &str, name: &str, rig_path: &Path, json_out:
 }
 
 /// Writes one frame every `every_s` seconds of `video` into `out` as PNGs named by their time
-/// (`<video>@<t>s.png`), through the system's ffmpeg.
+/// (`<video>@<t>s.png`), decoded by the hal's video source (the system's ffmpeg).
 fn sample_video(video: &Path, every_s: f64, out: &Path) -> anyhow::Result<()> {
+    use hal::video::{VideoError, VideoOptions, VideoSource};
     if !(every_s.is_finite() && every_s > 0.0) {
         bail!("--every {every_s}: give the seconds between frames, a positive number");
     }
     if !video.is_file() {
         bail!("--video {}: no such file", video.display());
     }
-    let run = std::process::Command::new("ffmpeg")
-        .args(["-nostdin", "-v", "error", "-i"])
-        .arg(video)
-        .args(["-vf", &format!("fps=1/{every_s}"), "-f", "image2"])
-        .arg(out.join("frame%05d.png"))
-        .output();
-    let run = match run {
-        Ok(r) => r,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            bail!("--video needs ffmpeg, which is not installed: `apt-get install ffmpeg` (or give --images)")
-        }
-        Err(e) => return Err(e).context("cannot start ffmpeg"),
+    let unreadable = |e: VideoError| match e {
+        VideoError::ToolMissing { .. } => anyhow::anyhow!("--video needs ffmpeg: {e} (or give --images)"),
+        e => anyhow::anyhow!("--video {}: ffmpeg could not read it: {e}", video.display()),
     };
+    let mut src = VideoSource::open_with(video, VideoOptions { sample_every_s: Some(every_s) }).map_err(unreadable)?;
     let stem = video.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    let mut frames: Vec<PathBuf> = std::fs::read_dir(out)?.filter_map(|e| e.ok().map(|e| e.path())).collect();
-    frames.sort();
-    if !run.status.success() || frames.is_empty() {
-        bail!(
-            "--video {}: ffmpeg could not read it ({}): {}",
-            video.display(),
-            run.status,
-            String::from_utf8_lossy(&run.stderr).trim()
-        );
+    let mut frame = src.new_frame();
+    let mut k = 0usize;
+    while src.read_into(&mut frame).map_err(unreadable)? {
+        let path = out.join(format!("{stem}@{:.1}s.png", k as f64 * every_s));
+        image::save_buffer(&path, &frame.rgb, frame.width, frame.height, image::ColorType::Rgb8)
+            .with_context(|| format!("{}: cannot write the frame", path.display()))?;
+        k += 1;
     }
-    for (k, f) in frames.iter().enumerate() {
-        std::fs::rename(f, out.join(format!("{stem}@{:.1}s.png", k as f64 * every_s)))?;
+    if k == 0 {
+        bail!("--video {}: ffmpeg could not read it: no frame decoded", video.display());
     }
     Ok(())
 }
