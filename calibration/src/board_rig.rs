@@ -125,18 +125,6 @@ struct Problem<'a> {
     n_residuals: usize,
 }
 
-fn pose_at(p: &DVector<f64>, o: usize) -> Pose {
-    Pose {
-        rotation: Rotation3::from_scaled_axis(Vector3::new(p[o], p[o + 1], p[o + 2])),
-        translation_m: Vector3::new(p[o + 3], p[o + 4], p[o + 5]),
-    }
-}
-
-fn push_pose(p: &mut Vec<f64>, pose: &Pose) {
-    let r = pose.rotation.scaled_axis();
-    p.extend_from_slice(&[r.x, r.y, r.z, pose.translation_m.x, pose.translation_m.y, pose.translation_m.z]);
-}
-
 impl LeastSquares for Problem<'_> {
     fn residual_count(&self) -> usize {
         self.n_residuals
@@ -149,9 +137,9 @@ impl LeastSquares for Problem<'_> {
             let board_to_world = match self.frame_offset[v.frame] {
                 FrameParam::Unused => continue,
                 FrameParam::Reference => self.reference,
-                FrameParam::At(o) => pose_at(p, o),
+                FrameParam::At(o) => Pose::from_params(&p.as_slice()[o..o + 6]),
             };
-            let cam = pose_at(p, 6 * v.camera);
+            let cam = Pose::from_params(&p.as_slice()[6 * v.camera..6 * v.camera + 6]);
             let board_to_cam = compose(&cam, &board_to_world);
             let (k, d) = &self.cams[v.camera];
             for (x, px) in self.obj.iter().zip(&v.corners) {
@@ -249,7 +237,7 @@ pub fn place_from_board(
     }
     let mut p0 = Vec::with_capacity(6 * (n_cams + n_frames));
     for c in &cam_pose {
-        push_pose(&mut p0, &c.expect("all placed"));
+        p0.extend_from_slice(&c.expect("all placed").params());
     }
     let mut frame_offset = vec![FrameParam::Unused; n_frames];
     for (f, fp) in frame_pose.iter().enumerate() {
@@ -257,7 +245,7 @@ pub fn place_from_board(
             frame_offset[f] = FrameParam::Reference;
         } else if let Some(fp) = fp {
             frame_offset[f] = FrameParam::At(p0.len());
-            push_pose(&mut p0, fp);
+            p0.extend_from_slice(&fp.params());
         }
     }
     let used: Vec<BoardView> = views.iter().filter(|v| frame_offset[v.frame] != FrameParam::Unused).cloned().collect();
@@ -275,7 +263,7 @@ pub fn place_from_board(
     }
     let cameras = (0..n_cams)
         .map(|c| BoardCamera {
-            pose: pose_at(&res.params, 6 * c),
+            pose: Pose::from_params(&res.params.as_slice()[6 * c..6 * c + 6]),
             views: used.iter().filter(|v| v.camera == c).count(),
             rms_px: (sq[c].0 / sq[c].1.max(1) as f64).sqrt(),
         })

@@ -56,11 +56,8 @@ struct Problem<'a> {
 
 impl Problem<'_> {
     fn pose(&self, p: &DVector<f64>, c: usize) -> (Rotation3<f64>, Vector3<f64>) {
-        let o = 6 * c;
-        (
-            Rotation3::from_scaled_axis(Vector3::new(p[o], p[o + 1], p[o + 2])),
-            Vector3::new(p[o + 3], p[o + 4], p[o + 5]),
-        )
+        let pose = Pose::from_params(&p.as_slice()[6 * c..6 * c + 6]);
+        (pose.rotation, pose.translation_m)
     }
 
     fn point(&self, p: &DVector<f64>, i: usize) -> Point3<f64> {
@@ -125,8 +122,7 @@ pub fn adjust(
 ) -> BundleResult {
     let mut p0: Vec<f64> = Vec::with_capacity(6 * poses.len() + 3 * points.len());
     for pose in poses {
-        let r = pose.rotation.scaled_axis();
-        p0.extend_from_slice(&[r.x, r.y, r.z, pose.translation_m.x, pose.translation_m.y, pose.translation_m.z]);
+        p0.extend_from_slice(&pose.params());
     }
     let mut point_offset = Vec::with_capacity(points.len());
     for sp in points {

@@ -24,6 +24,21 @@ pub struct Pose {
 }
 
 impl Pose {
+    /// From the solvers' six parameters: Rodrigues vector, then translation (metres).
+    pub fn from_params(p: &[f64]) -> Pose {
+        Pose {
+            rotation: Rotation3::from_scaled_axis(Vector3::new(p[0], p[1], p[2])),
+            translation_m: Vector3::new(p[3], p[4], p[5]),
+        }
+    }
+
+    /// The solvers' six parameters: Rodrigues vector, then translation (metres).
+    pub fn params(&self) -> [f64; 6] {
+        let r = self.rotation.scaled_axis();
+        let t = &self.translation_m;
+        [r.x, r.y, r.z, t.x, t.y, t.z]
+    }
+
     /// The optical centre in world coordinates.
     pub fn centre(&self) -> Point3<f64> {
         Point3::from(-(self.rotation.inverse() * self.translation_m))
@@ -80,16 +95,12 @@ struct PoseProblem<'a> {
     px: &'a [Point2<f64>],
 }
 
-fn pose_of(p: &DVector<f64>) -> (Rotation3<f64>, Vector3<f64>) {
-    (Rotation3::from_scaled_axis(Vector3::new(p[0], p[1], p[2])), Vector3::new(p[3], p[4], p[5]))
-}
-
 impl LeastSquares for PoseProblem<'_> {
     fn residual_count(&self) -> usize {
         2 * self.world.len()
     }
     fn residuals(&self, p: &DVector<f64>) -> DVector<f64> {
-        let (r, t) = pose_of(p);
+        let Pose { rotation: r, translation_m: t } = Pose::from_params(p.as_slice());
         let mut out = DVector::zeros(self.residual_count());
         for (i, (x, o)) in self.world.iter().zip(self.px).enumerate() {
             let e = project_point(self.k, self.d, &r, &t, x).map(|q| q - o).unwrap_or(Vector2::repeat(1e4));
@@ -142,12 +153,10 @@ pub fn solve_pnp(
     .ok_or_else(|| {
         SolveError::Degenerate(format!("camera '{label}': the points do not determine its pose; add points"))
     })?;
-    let rv = start.rotation.scaled_axis();
-    let p0 =
-        DVector::from_vec(vec![rv.x, rv.y, rv.z, start.translation_m.x, start.translation_m.y, start.translation_m.z]);
+    let p0 = DVector::from_row_slice(&start.params());
     let prob = PoseProblem { k, d, world, px };
     let res = minimize(&prob, p0, &LmOptions::default());
-    let (rotation, translation_m) = pose_of(&res.params);
+    let Pose { rotation, translation_m } = Pose::from_params(res.params.as_slice());
     let pose = Pose { rotation, translation_m };
     if world.iter().any(|x| (rotation * x.coords + translation_m).z <= 0.0) {
         return Err(SolveError::Degenerate(format!(
