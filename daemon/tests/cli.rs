@@ -22,6 +22,10 @@ fn json(args: &[&str]) -> Value {
 }
 
 fn panoptic(cameras: &str, outliers: &str) -> Value {
+    panoptic_doc(cameras, outliers)["methods"].clone()
+}
+
+fn panoptic_doc(cameras: &str, outliers: &str) -> Value {
     let rig = format!("panoptic:{}", data("panoptic-band1/calibration_160906_band1_hd.json"));
     let gt = format!("panoptic:{}", data("panoptic-band1/hdPose3d_stage1_coco19"));
     json(&[
@@ -42,8 +46,7 @@ fn panoptic(cameras: &str, outliers: &str) -> Value {
         "--seed",
         "1",
         "--json",
-    ])["methods"]
-        .clone()
+    ])
 }
 
 fn f(v: &Value) -> f64 {
@@ -68,10 +71,23 @@ fn simulated_panoptic_four_cameras_with_outliers() {
 
 #[test]
 fn simulated_panoptic_four_cameras_no_outliers() {
-    let m = panoptic("00_03,00_06,00_12,00_23", "0");
+    let doc = panoptic_doc("00_03,00_06,00_12,00_23", "0");
+    let m = &doc["methods"];
     let pf = &m["particle_filter"];
-    // The target is 8 mm over every joint the filter estimates; it lands at 8.1 (README).
-    assert!(f(&pf["mpjpe_mean_mm"]) <= 8.5, "{m}");
+    // The target, over the ground-truth joints whose bones are plausible.
+    assert!(f(&pf["mpjpe_mean_mm"]) <= 8.0, "{m}");
+    // Over every visible ground-truth joint, the few the check sets aside included (README).
+    assert!(f(&pf["mpjpe_mean_mm_all_gt"]) <= 9.0, "{m}");
+    // The check sets aside a handful of band1's ~735 joint-frames, among them the two known
+    // failures of Panoptic's reconstruction: body 0's right ankle in frame 4 (a 67 cm shin where
+    // that person's is 42 cm) and body 1's right leg in frame 19 (hip, knee, ankle within 6 cm of
+    // the world origin).
+    let aside = doc["ground_truth_check"]["set_aside"].as_array().expect("the set-aside list");
+    assert!((2..=8).contains(&aside.len()), "{doc}");
+    let has = |frame: u64, body: i64, joint: &str| {
+        aside.iter().any(|a| a["frame_index"] == frame && a["body"] == body && a["joint"] == joint)
+    };
+    assert!(has(4, 0, "right_ankle") && has(19, 1, "right_knee"), "{doc}");
     // Over the joints a triangulation can estimate at all (two views or more), it beats DLT.
     assert!(f(&pf["mpjpe_mean_mm_2plus_views"]) < f(&m["dlt"]["mpjpe_mean_mm_2plus_views"]), "{m}");
 }

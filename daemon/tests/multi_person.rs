@@ -356,12 +356,14 @@ fn panoptic_three_people_hidden_identities_meet_the_targets() {
     let rig = rig.select(&["00_03", "00_06", "00_12", "00_23"]).unwrap();
     let frames = panoptic_gt::read_dir(format!("{DATA}/panoptic-band1/hdPose3d_stage1_coco19").as_ref()).unwrap();
     let bar = indicatif::ProgressBar::hidden();
+    let doubts = hrc_guard::eval::gt_check::implausible_joints(&frames);
     for seed in 1..=3 {
         let sim = SimConfig { noise_px: 3.0, dropout: 0.2, outliers: 0.0, seed };
         let fusion = FusionConfig { seed, ..FusionConfig::default() };
-        let single = hrc_guard::eval::simulated::run(&rig, &frames, sim, &fusion, &bar);
+        let single = hrc_guard::eval::simulated::run(&rig, &frames, sim, &fusion, &doubts, &bar);
         let single_mm = hrc_guard::eval::mean(&single[0].1.errors_mm);
-        let m = multi_person::run_simulated(&rig, &frames, sim, &fusion, &TrackerConfig::default(), &bar).unwrap();
+        let m =
+            multi_person::run_simulated(&rig, &frames, sim, &fusion, &TrackerConfig::default(), &doubts, &bar).unwrap();
         let multi_mm = hrc_guard::eval::mean(&m.errors_mm);
         assert_eq!(m.missed_after_warm_up, 0, "seed {seed}: {m:?}");
         assert_eq!(m.identity_switches, 0, "seed {seed}");

@@ -156,12 +156,19 @@ fn fusion(a: FusionArgs) -> Result<()> {
             };
             let frames = panoptic_gt::read_dir(dir.as_ref())?;
             let sim = SimConfig { noise_px: a.noise_px, dropout: a.dropout, outliers: a.outliers, seed: a.seed };
+            let doubts = crate::eval::gt_check::implausible_joints(&frames);
+            if !doubts.is_empty() {
+                tracing::info!(
+                    joints = doubts.len(),
+                    "ground-truth check: joint-frames with implausible bone lengths are not scored (listed in the JSON)"
+                );
+            }
             let bar = progress(frames.len() as u64, "fusing");
-            let results = simulated::run(&rig, &frames, sim, &cfg, &bar);
+            let results = simulated::run(&rig, &frames, sim, &cfg, &doubts, &bar);
             bar.finish_and_clear();
             let multi = if a.hide_identities {
                 let bar = progress(frames.len() as u64, "tracking");
-                let m = multi_person::run_simulated(&rig, &frames, sim, &cfg, &tracker_config(&a), &bar)?;
+                let m = multi_person::run_simulated(&rig, &frames, sim, &cfg, &tracker_config(&a), &doubts, &bar)?;
                 bar.finish_and_clear();
                 Some(m)
             } else {
@@ -173,7 +180,7 @@ fn fusion(a: FusionArgs) -> Result<()> {
                 .collect::<std::collections::BTreeSet<_>>()
                 .len();
             let cams: Vec<String> = rig.cameras.iter().map(|c| c.name.clone()).collect();
-            let mut doc = simulated::report(&results, &cams, &sim, frames.len(), bodies, &cfg);
+            let mut doc = simulated::report(&results, &cams, &sim, frames.len(), bodies, &cfg, &doubts);
             if let Some(m) = multi {
                 doc["multi_person"] = m.to_json();
             }

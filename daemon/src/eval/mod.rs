@@ -2,6 +2,7 @@
 //! simulator ([`simulated`]) or on a real recording against its detections and a peer's
 //! reconstruction ([`real`]). Every method runs through the same [`Fusion`] trait.
 
+pub mod gt_check;
 pub mod multi_person;
 pub mod real;
 pub mod simulated;

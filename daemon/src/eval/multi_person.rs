@@ -14,6 +14,7 @@ use std::time::Instant;
 use calibration::Rig;
 use serde_json::{Value, json};
 
+use super::gt_check::GtDoubts;
 use super::{mean, median, num};
 use crate::fusion::FusionConfig;
 use crate::io::openpose::OpenPoseCamera;
@@ -32,8 +33,10 @@ pub const WARM_UP_FRAMES: usize = 2;
 /// The multi-person figures.
 #[derive(Debug, Clone, Default)]
 pub struct MultiResult {
-    /// Per matched joint, mm.
+    /// Per matched joint, mm (ground-truth joints the check of [`super::gt_check`] keeps).
     pub errors_mm: Vec<f64>,
+    /// The same over every visible ground-truth joint.
+    pub errors_all_gt_mm: Vec<f64>,
     /// Identity switches.
     pub identity_switches: usize,
     /// Ground-truth person-frames with no matched track.
@@ -58,6 +61,7 @@ impl MultiResult {
         json!({
             "mpjpe_mean_mm": num(mean(&self.errors_mm)),
             "mpjpe_median_mm": num(median(&self.errors_mm)),
+            "mpjpe_mean_mm_all_gt": num(mean(&self.errors_all_gt_mm)),
             "identity_switches": self.identity_switches,
             "missed_track_frames": self.missed_track_frames,
             "missed_track_frames_after_warm_up": self.missed_after_warm_up,
@@ -131,6 +135,7 @@ pub fn run_simulated(
     sim: SimConfig,
     fusion: &FusionConfig,
     tracking: &TrackerConfig,
+    doubts: &GtDoubts,
     bar: &indicatif::ProgressBar,
 ) -> Result<MultiResult, TrackerError> {
     let mut simulator = Simulator::new(sim);
@@ -157,7 +162,7 @@ pub fn run_simulated(
         let t0 = Instant::now();
         tracker.update(&frame);
         scorer.result.micros.push(t0.elapsed().as_secs_f64() * 1e6);
-        scorer.score(i, &live(&tracker), &f.bodies);
+        scorer.score(i, &live(&tracker), &f.bodies, doubts);
         bar.inc(1);
     }
     Ok(scorer.finish())
@@ -172,7 +177,7 @@ struct Scorer {
 }
 
 impl Scorer {
-    fn score(&mut self, frame: usize, tracks: &[(u32, Positions)], people: &[(i64, Positions)]) {
+    fn score(&mut self, frame: usize, tracks: &[(u32, Positions)], people: &[(i64, Positions)], doubts: &GtDoubts) {
         let r = &mut self.result;
         r.person_frames += people.len();
         let m = matching(tracks, people);
@@ -196,7 +201,10 @@ impl Scorer {
             for j in 0..NUM_JOINTS {
                 if let (Some(p), Some(q)) = (tj[j], gj[j]) {
                     let e = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
-                    r.errors_mm.push(e * 1000.0);
+                    r.errors_all_gt_mm.push(e * 1000.0);
+                    if !doubts.contains(frame, *gid, j) {
+                        r.errors_mm.push(e * 1000.0);
+                    }
                 }
             }
         }
@@ -344,9 +352,9 @@ mod tests {
     fn scorer_counts_switches_misses_and_false_tracks() {
         let mut s = Scorer::default();
         let people = [(7, at(0.0)), (8, at(2.0))];
-        s.score(0, &[(1, at(0.01)), (2, at(2.0))], &people);
+        s.score(0, &[(1, at(0.01)), (2, at(2.0))], &people, &GtDoubts::default());
         // Track 3 takes person 7: a switch; person 8 missed; track 4 far from anyone: false.
-        s.score(1, &[(3, at(0.0)), (4, at(9.0))], &people);
+        s.score(1, &[(3, at(0.0)), (4, at(9.0))], &people, &GtDoubts::default());
         let r = s.finish();
         assert_eq!(r.identity_switches, 1);
         assert_eq!(r.missed_track_frames, 1);
