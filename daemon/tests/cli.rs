@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use hrc_guard::activity::CLASSES;
 use serde_json::Value;
 
 fn data(rel: &str) -> String {
@@ -130,6 +131,39 @@ fn demo_runs_and_writes_its_report() {
     let text = hrc(&["demo", "--detections", "--out", out]);
     assert!(text.status.success());
     assert!(String::from_utf8_lossy(&text.stdout).contains("distance to Pose2Sim"));
+    // 100 frames at 60 fps are 50 poses at the classifier's 30 Hz: no full window, so unknown.
+    assert_eq!(j["activity"]["windows_classified"], 0, "{j}");
+    assert!(j["activity"]["summary"].as_str().unwrap().starts_with("unknown"), "{j}");
+}
+
+#[test]
+fn demo_classifies_the_activity_once_a_window_is_full() {
+    let out_dir = tempfile::tempdir().unwrap();
+    let out = out_dir.path().to_str().unwrap();
+    // Read as 30 fps (slowed down twice), the recording fills exactly one 100-frame window: this
+    // checks the wiring from the fused poses to the safety replay, not the class.
+    let j = json(&["demo", "--detections", "--fps", "30", "--out", out, "--json"]);
+    assert_eq!(j["activity"]["windows_classified"], 1, "{j}");
+    let class = j["activity"]["last"]["class"].as_str().unwrap();
+    assert!(CLASSES.iter().any(|c| c.name() == class), "{class}");
+    let p = j["activity"]["last"]["probability"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&p), "{p}");
+}
+
+#[test]
+fn demo_with_a_missing_activity_model_names_it() {
+    let out_dir = tempfile::tempdir().unwrap();
+    let out = hrc(&[
+        "demo",
+        "--detections",
+        "--activity-model",
+        "/nonexistent/act.postcard",
+        "--out",
+        out_dir.path().to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("/nonexistent/act.postcard") && err.contains("activity model"), "{err}");
 }
 
 /// Copies the bundled detections to a scratch folder, lets `spoil` break one file, runs real mode.

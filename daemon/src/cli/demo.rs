@@ -4,7 +4,8 @@
 //! compared with Pose2Sim's own reconstruction, replayed through the safety engine, summarised on
 //! stdout and drawn in an HTML report with each camera's frame (PNG, skeleton drawn) and a top-down
 //! view. `--detections` fuses the bundled OpenPose detections instead (the figures of the fusion
-//! issue). Activity joins when its issue lands.
+//! issue). The fused poses also go through the activity classifier (issue 7) at the box's 30 Hz;
+//! its answer, `unknown` until a 100-frame window is full, is what the safety engine is given.
 
 use std::path::PathBuf;
 
@@ -12,8 +13,10 @@ use anyhow::{Context, Result};
 use calibration::RigSource;
 use clap::Args;
 
+use crate::activity::{ActivityClassifier, InputKind, ModelFile, WINDOW};
 use crate::eval::{mean, median, real};
 use crate::fusion::FusionConfig;
+use crate::io::motion::BOX_FPS;
 use crate::io::{openpose, trc};
 use crate::pose2d::frame_check::check_frame_size;
 use crate::pose2d::videos::{CameraRun, run_videos};
@@ -26,6 +29,9 @@ use crate::skeleton::EMPTY_POSE2D;
 pub const BUNDLED_DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/pose2sim-demo");
 /// The safety scenario placed on the bundled recording (a keep-out box beside the participant).
 pub const BUNDLED_SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/scenarios/pose2sim_balancing.toml");
+
+/// The activity model shipped with the project (`hrc-guard train` output, int8).
+pub const BUNDLED_ACTIVITY_MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/models/activity-v1.postcard");
 
 /// Options of `demo`.
 #[derive(Debug, Args)]
@@ -40,6 +46,9 @@ pub struct DemoArgs {
     /// Safety scenario (zones, robot, expected transitions) replayed on the fused poses.
     #[arg(long, default_value = BUNDLED_SCENARIO)]
     pub scenario: PathBuf,
+    /// Activity model (`hrc-guard train` output) the fused poses are classified with.
+    #[arg(long, default_value = BUNDLED_ACTIVITY_MODEL)]
+    pub activity_model: PathBuf,
     /// Frame rate of the recording, Hz.
     #[arg(long, default_value_t = 60.0)]
     pub fps: f64,
@@ -155,17 +164,43 @@ pub fn run(a: DemoArgs) -> Result<()> {
     let pf = runs.iter().find(|r| r.name == "particle_filter").context("no particle filter run")?;
     let track = real::positions(pf);
 
-    // Safety: the fused poses through the engine, with the scenario's zones; activity is
-    // "unknown" until the activity stage lands.
+    // Activity: the classifier runs at the box's rate, so a faster recording is decimated.
+    let model = ModelFile::load(&a.activity_model)
+        .with_context(|| format!("{}: the demo's activity model", a.activity_model.display()))?;
+    let mut classifier = ActivityClassifier::new(&model, BOX_FPS, 1);
+    let every = (a.fps / BOX_FPS).round().max(1.0) as usize;
+    let mut classified = 0usize;
+    let activities: Vec<ActivityEstimate> = pf
+        .poses
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            if i % every == 0 {
+                let out = match model.input {
+                    InputKind::Fused3D => classifier.push(p),
+                    InputKind::Camera2D => rec.poses.get(i).and_then(|v| v.first()).and_then(|d| classifier.push_2d(d)),
+                };
+                classified += usize::from(out.is_some());
+            }
+            classifier.estimate()
+        })
+        .collect();
+    let fed = pf.poses.len().div_ceil(every);
+    let activity_line = match activities.last() {
+        Some(e) if classified > 0 => {
+            format!("{} (p = {:.2}), {classified} windows classified", e.class.name(), e.probability)
+        }
+        _ => format!(
+            "unknown: the recording gives {fed} poses at {BOX_FPS} Hz, a window needs {WINDOW} ({:.1} s); the safety engine gets unknown (no activity rule applies, the base separation does)",
+            WINDOW as f64 / BOX_FPS
+        ),
+    };
+
+    // Safety: the fused poses through the engine, with the scenario's zones and the activity.
     let scenario =
         Scenario::load(&a.scenario).with_context(|| format!("{}: the demo's safety scenario", a.scenario.display()))?;
-    let frames = pf.poses.iter().map(|p| {
-        (
-            *p,
-            ActivityEstimate::UNKNOWN,
-            StageHealth::healthy(rec.cameras.len(), p.timestamp_ns, 1000.0 / a.fps),
-            RobotState::default(),
-        )
+    let frames = pf.poses.iter().zip(&activities).map(|(p, act)| {
+        (*p, *act, StageHealth::healthy(rec.cameras.len(), p.timestamp_ns, 1000.0 / a.fps), RobotState::default())
     });
     let transitions = replay(scenario.config.clone(), frames);
     let t0 = pf.poses.first().map(|p| p.timestamp_ns).unwrap_or(0);
@@ -212,7 +247,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         ("joint uncertainty (largest std), median".into(), format!("{:.1} mm", median(&stds))),
         ("joint confidence, mean".into(), format!("{:.2}", mean(&confs))),
         ("fusion time per frame, mean".into(), format!("{} us", f1(&m["us_per_frame"]))),
-        ("activity".into(), "not yet (activity issue)".into()),
+        ("activity".into(), activity_line.clone()),
         (
             "safety transitions".into(),
             format!("{} ({expected}); scenario: {}", safety_lines.join("; "), scenario.description),
@@ -254,6 +289,12 @@ pub fn run(a: DemoArgs) -> Result<()> {
         doc["safety_transitions"] = serde_json::json!(safety_lines);
         doc["safety_as_expected"] = serde_json::Value::Bool(!expected.starts_with("NOT"));
         doc["pose2d"] = pose2d_json(&two_d);
+        doc["activity"] = serde_json::json!({
+            "model": a.activity_model.display().to_string(),
+            "windows_classified": classified,
+            "last": activities.last().map(|e| serde_json::json!({"class": e.class.name(), "probability": e.probability})),
+            "summary": activity_line,
+        });
         println!("{}", serde_json::to_string_pretty(&doc)?);
     } else {
         println!("hrc-guard demo: real 4-camera recording, 2D pose per camera, fused into 3D, safety replayed");
