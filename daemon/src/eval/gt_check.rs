@@ -107,23 +107,22 @@ mod tests {
     use super::*;
     use crate::skeleton::{Joint, Positions};
 
-    /// A standing person, metres; the nose and feet have no bone to a visible joint here except
-    /// the feet (ankle-foot).
+    /// A standing person, metres, without nose and feet.
     fn person(dx: f64) -> Positions {
         let mut p: Positions = [None; NUM_JOINTS];
-        let mut set = |j: Joint, x: f64, z: f64| p[j as usize] = Some([x + dx, 0.0, z]);
-        set(Joint::LShoulder, 0.2, 1.45);
-        set(Joint::RShoulder, -0.2, 1.45);
-        set(Joint::LElbow, 0.25, 1.15);
-        set(Joint::RElbow, -0.25, 1.15);
-        set(Joint::LWrist, 0.27, 0.9);
-        set(Joint::RWrist, -0.27, 0.9);
-        set(Joint::LHip, 0.12, 0.95);
-        set(Joint::RHip, -0.12, 0.95);
-        set(Joint::LKnee, 0.13, 0.5);
-        set(Joint::RKnee, -0.13, 0.5);
-        set(Joint::LAnkle, 0.13, 0.08);
-        set(Joint::RAnkle, -0.13, 0.08);
+        // (left joint, right joint, |x|, z): a symmetric standing pose.
+        let sides = [
+            (Joint::LShoulder, Joint::RShoulder, 0.2, 1.45),
+            (Joint::LElbow, Joint::RElbow, 0.25, 1.15),
+            (Joint::LWrist, Joint::RWrist, 0.27, 0.9),
+            (Joint::LHip, Joint::RHip, 0.12, 0.95),
+            (Joint::LKnee, Joint::RKnee, 0.13, 0.5),
+            (Joint::LAnkle, Joint::RAnkle, 0.13, 0.08),
+        ];
+        for (l, r, x, z) in sides {
+            p[l as usize] = Some([x + dx, 0.0, z]);
+            p[r as usize] = Some([-x + dx, 0.0, z]);
+        }
         p
     }
 
