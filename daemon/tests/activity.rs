@@ -1,18 +1,14 @@
 //! Activity recognition on the shared real recordings (UTKinect, MSR Action3D, Bandai BVH) when
-//! they are present (each test says so and passes vacuously when they are absent), bad input, and a
-//! tiny training run that must be deterministic and learn.
+//! they are present (each test says so and passes vacuously when they are absent) and bad input.
+//! Training is tested in `activity_train.rs` (feature `train`).
 
 use std::path::{Path, PathBuf};
 
+use hrc_guard::activity::WINDOW;
 use hrc_guard::activity::dataset::{self, Sequence, Source};
 use hrc_guard::activity::features::NUM_FEATURES;
-use hrc_guard::activity::infer::Network;
-use hrc_guard::activity::model::{InputKind, ModelFile, Provenance};
-use hrc_guard::activity::train::{TrainConfig, train};
-use hrc_guard::activity::{WINDOW, class_index};
 use hrc_guard::io::motion::MotionClip;
 use hrc_guard::io::{bvh, msr_action3d, utkinect};
-use hrc_guard::safety::Activity;
 use hrc_guard::skeleton::{NUM_JOINTS, Positions};
 
 fn shared(name: &str) -> Option<PathBuf> {
@@ -172,47 +168,6 @@ fn short_clips_are_padded_or_refused() {
 }
 
 /// Two classes told apart by a feature's rhythm: a tiny model must learn them, the same way twice.
-#[test]
-fn tiny_training_is_deterministic_and_learns() {
-    let mut seqs = Vec::new();
-    for k in 0..24 {
-        let class = if k % 2 == 0 { class_index(Activity::Walking) } else { class_index(Activity::Hammering) }.unwrap();
-        let freq = if k % 2 == 0 { 0.1 } else { 0.6 };
-        let mut features = vec![0.0f32; 140 * NUM_FEATURES];
-        for t in 0..140 {
-            features[t * NUM_FEATURES] = ((t as f32 + k as f32) * freq).sin();
-            features[t * NUM_FEATURES + 1] = 0.1 * k as f32;
-        }
-        seqs.push(Sequence {
-            subject: format!("x:{}", k % 6),
-            source: format!("t{k}"),
-            class: class as u8,
-            synthetic: false,
-            cameras: 4,
-            features,
-        });
-    }
-    let all: Vec<(usize, usize)> =
-        seqs.iter().enumerate().flat_map(|(i, s)| s.window_starts().map(move |w| (i, w))).collect();
-    let cfg = TrainConfig { hidden: 8, epochs: 25, patience: 100, batch: 8, lr: 1e-2, dropout: 0.5, seed: 3 };
-    let a = train(&seqs, &all, &all, &cfg, |_, _, _| {}).unwrap();
-    let b = train(&seqs, &all, &all, &cfg, |_, _, _| {}).unwrap();
-    assert_eq!(a.weights, b.weights, "same seed, same weights");
-    assert!(a.val_accuracy > 0.9, "accuracy {}", a.val_accuracy);
-    let model = ModelFile::new(InputKind::Fused3D, 8, a.mean, a.inv_std, a.weights, Provenance::default());
-    let mut net = Network::int8(&model);
-    let right = all
-        .iter()
-        .filter(|(i, s)| {
-            let rows = seqs[*i].window(*s).chunks_exact(NUM_FEATURES).map(|r| r.try_into().unwrap());
-            let p = net.window(rows);
-            let best = (0..10).fold(0, |b, c| if p[c] > p[b] { c } else { b });
-            best == seqs[*i].class as usize
-        })
-        .count();
-    assert!(right as f64 / all.len() as f64 > 0.9, "int8 accuracy {right}/{}", all.len());
-}
-
 #[test]
 fn eval_activity_cli_json_and_bad_model_file() {
     let bin = env!("CARGO_BIN_EXE_hrc-guard");

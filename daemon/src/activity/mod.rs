@@ -16,6 +16,7 @@ pub mod labels;
 pub mod metrics;
 pub mod model;
 pub mod synth;
+#[cfg(feature = "train")]
 pub mod train;
 
 pub use infer::ActivityClassifier;

@@ -8,11 +8,14 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use serde_json::json;
 
-use crate::activity::dataset::{self, LabelledClip, PrepConfig, Sequence, Source, Split};
+use crate::activity::dataset::{self, LabelledClip, PrepConfig, Sequence, Source};
 use crate::activity::features::{FeatureVec, NUM_FEATURES};
 use crate::activity::infer::{MatVec, Network};
 use crate::activity::metrics::{self, Scored};
-use crate::activity::model::{InputKind, ModelFile, Provenance};
+#[cfg(feature = "train")]
+use crate::activity::model::Provenance;
+use crate::activity::model::{InputKind, ModelFile};
+#[cfg(feature = "train")]
 use crate::activity::train::{TrainConfig, train};
 use crate::activity::{CLASSES, WINDOW};
 use crate::eval::progress;
@@ -27,6 +30,7 @@ pub enum SplitKind {
 }
 
 /// Options of `train`.
+#[cfg(feature = "train")]
 #[derive(Debug, Args)]
 pub struct TrainArgs {
     /// Labelled data: utkinect:<dir>, msr:<dir>, bvh:<dir> (repeat).
@@ -152,7 +156,8 @@ pub fn score<M: MatVec>(net: &mut Network<M>, seqs: &[Sequence], windows: &[(usi
         .collect()
 }
 
-fn split_of(kind: SplitKind, seqs: &[Sequence], seed: u64) -> Split {
+#[cfg(feature = "train")]
+fn split_of(kind: SplitKind, seqs: &[Sequence], seed: u64) -> dataset::Split {
     match kind {
         SplitKind::Subject => dataset::split_by_subject(seqs, seed),
         SplitKind::Random => dataset::split_random(seqs, seed),
@@ -160,6 +165,7 @@ fn split_of(kind: SplitKind, seqs: &[Sequence], seed: u64) -> Split {
 }
 
 /// Runs `train`.
+#[cfg(feature = "train")]
 pub fn run_train(a: TrainArgs) -> Result<()> {
     if a.cameras.is_empty() || a.cameras.iter().any(|c| !(1..=4).contains(c)) {
         bail!("--cameras: each count must be 1-4, got {:?}", a.cameras);

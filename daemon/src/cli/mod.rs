@@ -49,6 +49,7 @@ pub enum Command {
     /// Inject a fault and time the outputs' way to STOP (virtual-hardware tests, commissioning).
     MeasureReaction(measure::MeasureArgs),
     /// Train the activity model from labelled recordings (placed in the virtual lab, fused).
+    #[cfg(feature = "train")]
     Train(activity::TrainArgs),
 }
 
@@ -76,6 +77,7 @@ pub fn main() -> std::process::ExitCode {
         Command::Run(a) => run::run(a),
         Command::CanMonitor(a) => can_monitor::run(a),
         Command::MeasureReaction(a) => measure::run(a),
+        #[cfg(feature = "train")]
         Command::Train(a) => activity::run_train(a),
     };
     match result {
