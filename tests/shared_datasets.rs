@@ -3,7 +3,7 @@
 //! bundled copies in `data/` are known to stand for them.
 
 use calibration::RigSource;
-use hrc_guard::eval::{progress, real, simulated};
+use hrc_guard::eval::{gt_check, progress, real, simulated};
 use hrc_guard::fusion::FusionConfig;
 use hrc_guard::io::{openpose, panoptic_gt, trc};
 use hrc_guard::sim::SimConfig;
@@ -21,12 +21,15 @@ fn panoptic_targets_on_the_original_calibration() {
     assert_eq!(rig.cameras.len(), 31, "the HD cameras only");
     let frames = panoptic_gt::read_dir(&band.join("hdPose3d_stage1_coco19")).unwrap();
     let bar = progress(0, "");
-    for (cams, outliers, target_mm) in
-        [(&["00_03", "00_06", "00_12", "00_23"][..], 0.1, 15.0), (&["00_03", "00_12"][..], 0.1, 40.0)]
-    {
+    let doubts = gt_check::implausible_joints(&frames);
+    for (cams, outliers, target_mm) in [
+        (&["00_03", "00_06", "00_12", "00_23"][..], 0.0, 8.0),
+        (&["00_03", "00_06", "00_12", "00_23"][..], 0.1, 15.0),
+        (&["00_03", "00_12"][..], 0.1, 40.0),
+    ] {
         let r = rig.select(cams).unwrap();
         let sim = SimConfig { noise_px: 3.0, dropout: 0.2, outliers, seed: 1 };
-        let mean = pf_mean(&simulated::run(&r, &frames, sim, &FusionConfig::default(), &bar));
+        let mean = pf_mean(&simulated::run(&r, &frames, sim, &FusionConfig::default(), &doubts, &bar));
         assert!(mean <= target_mm, "{cams:?} outliers {outliers}: {mean:.1} mm > {target_mm}");
     }
 }

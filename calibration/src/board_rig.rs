@@ -57,6 +57,19 @@ pub struct BoardPlacement {
     pub rms_px: f64,
 }
 
+/// Whether cameras can agree which corner of this board is first: not when a half turn maps the
+/// board onto itself (both inner-corner counts even or both odd). Checked before any photo is read.
+pub fn check_orientable(spec: &BoardSpec) -> Result<(), String> {
+    if (spec.cols + spec.rows) % 2 == 0 {
+        return Err(format!(
+            "a {}x{} board looks the same turned half round, so cameras cannot agree which corner is first; \
+             use a board with one odd and one even inner-corner count (e.g. 4x7, 6x9)",
+            spec.cols, spec.rows
+        ));
+    }
+    Ok(())
+}
+
 /// Renumbers detected corners so that corner 0 is the same physical corner in every view: the
 /// square between corners 0, 1, `cols` and `cols + 1` is the dark one. Needs a board with one odd
 /// and one even corner count (4x7 is; 6x8 is not: a half turn maps it onto itself).
@@ -65,13 +78,7 @@ pub fn orient_by_colour(
     spec: &BoardSpec,
     corners: &[Point2<f64>],
 ) -> Result<Vec<Point2<f64>>, String> {
-    if (spec.cols + spec.rows) % 2 == 0 {
-        return Err(format!(
-            "a {}x{} board looks the same turned half round, so cameras cannot agree which corner is first; \
-             use a board with one odd and one even inner-corner count (e.g. 4x7, 6x9)",
-            spec.cols, spec.rows
-        ));
-    }
+    check_orientable(spec)?;
     let cols = spec.cols;
     let centre = |i: usize| {
         let p =

@@ -65,10 +65,18 @@ pub fn list_images(dir: &Path) -> Result<Vec<PathBuf>, String> {
 
 /// Detects the board in every image, `threads` at a time, calling `progress` after each image.
 /// Images whose size differs from the most common size are marked unused, with the reason.
+/// A step run on each board found, while its image is still in memory (so a second pass need not
+/// read the photo again), e.g. renumbering the corners by the squares' colours. An error marks the
+/// image unused, with the error as the reason.
+pub type CornerStep<'a> = &'a (dyn Fn(&GrayImage, Vec<Point2<f64>>) -> Result<Vec<Point2<f64>>, String> + Sync);
+
+/// Finds the board in every image, `threads` at a time, then marks images of a minority size
+/// unused; `step` (if any) runs on each board found.
 pub fn detect_all(
     files: &[PathBuf],
     spec: &BoardSpec,
     threads: usize,
+    step: Option<CornerStep<'_>>,
     progress: &(dyn Fn(&ImageDetection) + Sync),
 ) -> Vec<ImageDetection> {
     let opts = DetectOptions::default();
@@ -82,7 +90,7 @@ pub fn detect_all(
                     if i >= files.len() {
                         break;
                     }
-                    let d = detect_one(&files[i], spec, &opts);
+                    let d = detect_one(&files[i], spec, &opts, step);
                     progress(&d);
                     results.lock().expect("no panic while holding the lock")[i] = Some(d);
                 }
@@ -95,7 +103,7 @@ pub fn detect_all(
     out
 }
 
-fn detect_one(path: &Path, spec: &BoardSpec, opts: &DetectOptions) -> ImageDetection {
+fn detect_one(path: &Path, spec: &BoardSpec, opts: &DetectOptions, step: Option<CornerStep<'_>>) -> ImageDetection {
     let img = match GrayImage::load(path) {
         Ok(g) => g,
         Err(e) => {
@@ -110,7 +118,12 @@ fn detect_one(path: &Path, spec: &BoardSpec, opts: &DetectOptions) -> ImageDetec
     };
     let size_px = Some((img.width as u32, img.height as u32));
     match detect(&img, spec, opts) {
-        Ok(c) => ImageDetection { path: path.to_owned(), size_px, corners: Some(c), reason: None, not_found: None },
+        Ok(c) => match step.map_or(Ok(c.clone()), |f| f(&img, c)) {
+            Ok(c) => ImageDetection { path: path.to_owned(), size_px, corners: Some(c), reason: None, not_found: None },
+            Err(reason) => {
+                ImageDetection { path: path.to_owned(), size_px, corners: None, reason: Some(reason), not_found: None }
+            }
+        },
         Err(e) => ImageDetection {
             path: path.to_owned(),
             size_px,

@@ -82,7 +82,7 @@ fn mismatched_image_sizes_are_named() {
     let g = GrayImage::load(&fixture("cam01_03_int.jpg")).unwrap();
     save(&g.downscale(2), &dir.path().join("half.png"));
     let files = list_images(dir.path()).unwrap();
-    let dets = detect_all(&files, &board(), 2, &|_| {});
+    let dets = detect_all(&files, &board(), 2, None, &|_| {});
     let half = dets.iter().find(|d| d.file_name() == "half.png").unwrap();
     let reason = half.reason.as_deref().unwrap();
     assert!(reason.contains("544x960") && reason.contains("1088x1920") && half.corners.is_none(), "{reason}");
@@ -92,7 +92,7 @@ fn mismatched_image_sizes_are_named() {
 #[test]
 fn fewer_than_three_views_is_refused() {
     let files = vec![fixture("cam01_01_int.jpg"), fixture("cam01_03_int.jpg"), fixture("cam02_06_int.jpg")];
-    let dets = detect_all(&files, &board(), 2, &|_| {});
+    let dets = detect_all(&files, &board(), 2, None, &|_| {});
     let views: Vec<_> = dets.iter().filter_map(|d| d.corners.clone()).collect();
     assert_eq!(views.len(), 2);
     let e = calibration::intrinsics::calibrate(&board().object_points(), &views, (1088, 1920)).unwrap_err();

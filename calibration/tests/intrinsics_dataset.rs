@@ -15,7 +15,7 @@ fn demo_cameras_calibrate_close_to_qualisys() {
     let board = BoardSpec::parse("checkerboard:4x7:60mm").unwrap();
     for (cam, qual) in [("cam01", "cam_01"), ("cam02", "cam_02")] {
         let files = list_images(&d.join("calibration/intrinsics").join(cam)).unwrap();
-        let dets = detect_all(&files, &board, 2, &|_| {});
+        let dets = detect_all(&files, &board, 2, None, &|_| {});
         let views: Vec<_> = dets.iter().filter_map(|x| x.corners.clone()).collect();
         assert!(views.len() >= 6, "{cam}: {} of {} boards", views.len(), files.len());
         let c =

@@ -265,6 +265,22 @@ fn extrinsics_from_a_board_seen_by_several_cameras() {
     let e = format!("{:#}", run(args(photos)).unwrap_err());
     assert!(e.contains("folder 'cam09' matches no camera"), "{e}");
     assert_eq!(std::fs::read(&rig).unwrap(), before, "a refused run leaves the rig as it was");
+    // A board that looks the same turned half round is refused before any photo is read (the
+    // folder does not even exist).
+    let e = format!(
+        "{:#}",
+        run(CalibrateArgs {
+            command: CalibrateCommand::Extrinsics {
+                points: None,
+                board_images: Some(dir.path().join("no-such-folder")),
+                board: Some("checkerboard:6x8:30mm".into()),
+                rig: rig.clone(),
+                json: true,
+            },
+        })
+        .unwrap_err()
+    );
+    assert!(e.contains("6x8") && e.contains("one odd and one even") && !e.contains("no-such-folder"), "{e}");
 }
 
 /// `intrinsics --video`: the seven cam01 board photos of the Pose2Sim demo made into an H.264 video

@@ -253,7 +253,11 @@ fn threads() -> usize {
 }
 
 /// Detects the board in every image of a folder, with a progress bar on stderr.
-fn detect_folder(dir: &Path, board: &BoardSpec) -> anyhow::Result<Vec<ImageDetection>> {
+fn detect_folder(
+    dir: &Path,
+    board: &BoardSpec,
+    step: Option<image_set::CornerStep<'_>>,
+) -> anyhow::Result<Vec<ImageDetection>> {
     let files = image_set::list_images(dir).map_err(anyhow::Error::msg)?;
     let bar = indicatif::ProgressBar::new(files.len() as u64);
     if std::io::stderr().is_terminal() {
@@ -266,7 +270,7 @@ fn detect_folder(dir: &Path, board: &BoardSpec) -> anyhow::Result<Vec<ImageDetec
     } else {
         bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
-    let dets = image_set::detect_all(&files, board, threads(), &|d| {
+    let dets = image_set::detect_all(&files, board, threads(), step, &|d| {
         bar.set_message(d.file_name());
         bar.inc(1);
     });
@@ -290,7 +294,7 @@ fn intrinsics(images: &Path, board: &str, name: &str, rig_path: &Path, json_out:
     // Read the rig before any work: a rig that does not parse is reported, never overwritten.
     let mut rig = formats::native::read_or_empty(rig_path).with_context(|| "--rig: the rig file is not updated")?;
     let t0 = Instant::now();
-    let dets = detect_folder(images, &board)?;
+    let dets = detect_folder(images, &board, None)?;
     let used: Vec<&ImageDetection> = dets.iter().filter(|d| d.corners.is_some()).collect();
     if used.len() < calibration::intrinsics::MIN_VIEWS {
         if let Some((cols, rows)) = image_set::suggested_board(&dets) {
@@ -513,6 +517,7 @@ fn extrinsics(points: &Path, rig_path: &Path, json_out: bool) -> anyhow::Result<
 /// `extrinsics --board-images`: board photos per camera, matched by file name across cameras.
 fn extrinsics_board(dir: &Path, board: &str, rig_path: &Path, json_out: bool) -> anyhow::Result<()> {
     let spec = parse_board(board)?;
+    calibration::board_rig::check_orientable(&spec).map_err(|e| anyhow::anyhow!("--board {board}: {e}"))?;
     let mut rig = formats::native::read(rig_path).with_context(|| "--rig: the rig file is not updated")?;
     let mut folders: Vec<(usize, PathBuf)> = Vec::new();
     let entries =
@@ -555,7 +560,11 @@ fn extrinsics_board(dir: &Path, board: &str, rig_path: &Path, json_out: bool) ->
     let mut views = Vec::new();
     let mut per_camera = Vec::new();
     for (slot, (i, folder)) in folders.iter().enumerate() {
-        let dets = detect_folder(folder, &spec)?;
+        // Corners are renumbered by the squares' colours while each photo is still loaded.
+        let orient = |img: &calibration::gray::GrayImage, c: Vec<nalgebra::Point2<f64>>| {
+            calibration::board_rig::orient_by_colour(img, &spec, &c)
+        };
+        let dets = detect_folder(folder, &spec, Some(&orient))?;
         let mut found = 0;
         let mut report = Vec::new();
         for d in &dets {
@@ -568,15 +577,9 @@ fn extrinsics_board(dir: &Path, board: &str, rig_path: &Path, json_out: bool) ->
                 }
             };
             let mut reason = d.reason.clone();
-            if let Some(c) = &d.corners {
-                let img = calibration::gray::GrayImage::load(&d.path)?;
-                match calibration::board_rig::orient_by_colour(&img, &spec, c) {
-                    Ok(corners) => {
-                        views.push(calibration::board_rig::BoardView { camera: slot, frame, corners });
-                        found += 1;
-                    }
-                    Err(e) => bail!("--board {board}: {e}"),
-                }
+            if let Some(corners) = &d.corners {
+                views.push(calibration::board_rig::BoardView { camera: slot, frame, corners: corners.clone() });
+                found += 1;
             }
             if reason.is_none() && d.corners.is_none() {
                 reason = Some("no board".into());
@@ -675,7 +678,7 @@ fn verify_board(
     let cam = rig.camera(name).or_else(|| rig.index_of_loose(name).map(|i| &rig.cameras[i])).ok_or_else(|| {
         anyhow::anyhow!("camera '{name}' is not in the rig: run `hrc-guard calibrate intrinsics --camera {name}` first")
     })?;
-    let dets = detect_folder(images, &board)?;
+    let dets = detect_folder(images, &board, None)?;
     let object = board.object_points();
     let mut views = Vec::new();
     let mut per_image = Vec::new();
