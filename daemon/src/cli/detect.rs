@@ -29,6 +29,18 @@ pub struct DetectArgs {
     /// Stop after this many frames.
     #[arg(long)]
     pub max_frames: Option<u64>,
+    /// Several people per frame: run the landmark model on up to this many persons (1..=8; more
+    /// found are counted as dropped). Without it, one person (the best detection).
+    #[arg(long, conflicts_with = "static_mode")]
+    pub max_persons: Option<usize>,
+    /// With --max-persons: run the detector every this many frames to find newcomers (0 = only
+    /// when a person is lost); default from the config (10).
+    #[arg(long, requires = "max_persons")]
+    pub detect_every: Option<u32>,
+    /// Also write OpenPose JSON (BODY_25B layout, every person found) to <dir>/<video stem>_json/,
+    /// one file per frame, readable by `eval fusion --detections openpose:<dir>`.
+    #[arg(long, requires = "max_persons")]
+    pub openpose_out: Option<PathBuf>,
     /// Print one JSON document (otherwise a one-line summary per frame).
     #[arg(long)]
     pub json: bool,
@@ -103,6 +115,9 @@ pub fn joints_json(p: Option<&Person>) -> serde_json::Value {
 
 /// Runs `detect`.
 pub fn run(a: DetectArgs) -> Result<()> {
+    if a.max_persons.is_some() {
+        return crate::cli::detect_multi::run(a);
+    }
     let cfg = load_config(a.config.as_ref())?;
     let mut source = Source::open(a.video.as_ref(), a.images.as_ref())?;
     let mut est = PoseEstimator::new(&cfg).context("starting the 2D pose stage")?;
@@ -167,6 +182,6 @@ pub fn run(a: DetectArgs) -> Result<()> {
 /// CPU time this thread has run, ns (Linux `/proc/thread-self/schedstat`): with one intra-op thread
 /// per session, inference runs on the calling thread, so this is the pose2d cost without the time
 /// other processes on a shared machine take from it. `None` where the file does not exist.
-fn thread_cpu_ns() -> Option<u64> {
+pub(crate) fn thread_cpu_ns() -> Option<u64> {
     std::fs::read_to_string("/proc/thread-self/schedstat").ok()?.split_whitespace().next()?.parse().ok()
 }

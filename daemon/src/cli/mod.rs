@@ -8,6 +8,7 @@ mod can_monitor;
 mod config_cmd;
 mod demo;
 pub mod detect;
+pub mod detect_multi;
 mod eval;
 mod measure;
 mod run;

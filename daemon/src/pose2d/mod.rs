@@ -14,6 +14,7 @@ pub mod detector;
 pub mod frame_check;
 pub mod joints;
 pub mod landmarks;
+pub mod multi;
 pub mod roi;
 pub mod runtime;
 pub mod videos;
@@ -25,6 +26,7 @@ use hal::frame::Frame;
 use ort::session::Session;
 use ort::value::TensorRef;
 
+pub use multi::{MultiCounters, MultiPoseEstimator};
 pub use runtime::{Pose2dConfig, Pose2dError};
 
 use crate::skeleton::{Keypoint2D, NUM_JOINTS};
