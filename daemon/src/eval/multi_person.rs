@@ -231,6 +231,8 @@ pub struct RealRun {
     pub poses: Vec<Vec<(u32, Positions)>>,
     /// Frames with at least one 2D person left unassociated (seen by one camera only).
     pub frames_with_unassociated: usize,
+    /// Per rig camera (name), frames where that camera had a person left unassociated.
+    pub unassociated_by_camera: Vec<(String, usize)>,
     /// Time per frame set, µs.
     pub micros: Vec<f64>,
     /// Frames.
@@ -277,6 +279,7 @@ impl RealRun {
             "frames": self.frames,
             "main_track_frames": main.map(|t| t.frames).unwrap_or(0),
             "frames_with_unassociated_person": self.frames_with_unassociated,
+            "unassociated_frames_by_camera": self.unassociated_by_camera.iter().map(|(n, k)| (n.clone(), json!(k))).collect::<serde_json::Map<_, _>>(),
             "us_per_frame_set": num(mean(&self.micros)),
         })
     }
@@ -300,6 +303,7 @@ pub fn run_real(
         tracks: Vec::new(),
         poses: Vec::new(),
         frames_with_unassociated: 0,
+        unassociated_by_camera: rig.cameras.iter().map(|c| (c.name.clone(), 0)).collect(),
         micros: Vec::new(),
         frames: numbers.len(),
     };
@@ -317,6 +321,13 @@ pub fn run_real(
         let unassociated =
             report.doubts.iter().any(|d| matches!(d.kind, crate::tracking::DoubtKind::Unassociated { .. }));
         run.frames_with_unassociated += usize::from(unassociated);
+        for (c, slot) in run.unassociated_by_camera.iter_mut().enumerate() {
+            let here = report
+                .doubts
+                .iter()
+                .any(|d| matches!(d.kind, crate::tracking::DoubtKind::Unassociated { camera } if camera as usize == c));
+            slot.1 += usize::from(here);
+        }
         let now = live(&tracker);
         for (id, _) in &now {
             match run.tracks.iter_mut().find(|t| t.id == *id) {

@@ -363,9 +363,10 @@ pub fn part_of(part: &Person, whole: &Person) -> bool {
     let (mut n, mut on) = (0, 0);
     for j in part.joints.iter().filter(|j| j.confidence >= JOINT_MIN_CONFIDENCE) {
         n += 1;
-        let near = BONES.iter().filter(|&&(u, v)| ok(u) && ok(v)).any(|&(u, v)| {
-            segment_distance([j.x_px, j.y_px], [w[u].x_px, w[u].y_px], [w[v].x_px, w[v].y_px]) < tol
-        });
+        let near = BONES
+            .iter()
+            .filter(|&&(u, v)| ok(u) && ok(v))
+            .any(|&(u, v)| segment_distance([j.x_px, j.y_px], [w[u].x_px, w[u].y_px], [w[v].x_px, w[v].y_px]) < tol);
         on += near as usize;
     }
     on as f64 >= PART_OF_JOINT_FRAC * n as f64
