@@ -33,8 +33,8 @@ pub struct DetectArgs {
     /// found are counted as dropped). Without it, one person (the best detection).
     #[arg(long, conflicts_with = "static_mode")]
     pub max_persons: Option<usize>,
-    /// With --max-persons: run the detector every this many frames to find newcomers (0 = only
-    /// when a person is lost); default from the config (10).
+    /// With --max-persons: the detector looks for newcomers every this many frames, one square
+    /// (whole frame or tile) at a time (0 = only when a person is lost); default from the config (5).
     #[arg(long, requires = "max_persons")]
     pub detect_every: Option<u32>,
     /// Also write OpenPose JSON (BODY_25B layout, every person found) to <dir>/<video stem>_json/,

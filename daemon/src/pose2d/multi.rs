@@ -1,15 +1,23 @@
 //! Several people per camera: the detector's whole list, not just its best, each person with its
 //! own tracked ROI. Per frame, every tracked ROI gets one landmark run (its next ROI comes from
 //! this frame's auxiliary landmarks, as in single-person tracking); two tracked persons whose
-//! joints converged onto the same body are merged (the older ROI is kept). The detector runs when
-//! nobody is tracked, when a tracked person was lost on this frame, and every
-//! `detect_every_frames` frames to find newcomers; a detection whose hip centre lies close to an
-//! already tracked ROI's centre is that person, not a new one. New persons get landmark runs while
-//! fewer than `max_persons` are reported; detections beyond that are counted as dropped, which the
+//! joints converged onto the same body, or a skeleton fitted onto a piece of another body, are
+//! merged into the older one.
+//!
+//! The detector looks at "squares": the whole frame (letterboxed, as the single-person path) and
+//! a grid of tiles of `detector_tile_px` (a person at the back of the room is too small for the
+//! detector in the whole 1080x1920 frame: the Pose2Sim demo's bystander is found only in a tile).
+//! On the first frame (and after [`MultiPoseEstimator::reset`]) it runs on every square. When nobody is tracked or a tracked person was lost on this frame, it runs on the whole frame
+//! and one tile in turn; otherwise every `detect_every_frames` frames on one square in turn (the
+//! whole frame every other time), so that no frame costs more than its landmark runs plus two
+//! detector runs. A detection centred on an already reported person's ROI is that person. New
+//! persons get landmark runs while fewer than `max_persons` are reported; detections beyond that
+//! are counted as dropped and stay counted until their square is looked at again, which the
 //! tracker turns into an `Overflow` doubt (someone is in view whom nobody looks at: STOP).
 //!
 //! Every buffer is sized at start-up (slots and output lists hold `max_persons`, the detection list
-//! holds [`DETECTIONS_CAPACITY`]); what ONNX Runtime allocates inside `Session::run` is its own.
+//! holds [`DETECTIONS_CAPACITY`], the per-square counts [`MAX_SQUARES`]); what ONNX Runtime
+//! allocates inside `Session::run` is its own.
 
 use hal::frame::Frame;
 
@@ -19,6 +27,8 @@ use super::{Person, Pose2dConfig, Pose2dError, PoseEstimator, anchors::DETECTOR_
 use crate::skeleton::NUM_JOINTS;
 use crate::tracking::{CameraPersons, MAX_PERSONS_PER_CAMERA};
 
+/// Most detector squares (the whole frame and the tiles).
+pub const MAX_SQUARES: usize = 64;
 /// Detections one detector run may hold without growing its list.
 pub const DETECTIONS_CAPACITY: usize = 64;
 
@@ -77,6 +87,10 @@ pub struct MultiPoseEstimator {
     person_serials: Vec<u64>,
     next_serial: u64,
     dropped: u8,
+    held_dropped: Vec<u8>,
+    lost_rotation: usize,
+    periodic_rotation: u64,
+    swept: bool,
     counters: MultiCounters,
 }
 
@@ -109,6 +123,10 @@ impl MultiPoseEstimator {
             person_serials: Vec::with_capacity(n),
             next_serial: 0,
             dropped: 0,
+            held_dropped: Vec::with_capacity(MAX_SQUARES),
+            lost_rotation: 0,
+            periodic_rotation: 0,
+            swept: false,
             counters: MultiCounters::default(),
         })
     }
@@ -118,9 +136,11 @@ impl MultiPoseEstimator {
         self.counters
     }
 
-    /// Forgets every tracked ROI (the next frame runs the detector).
+    /// Forgets every tracked ROI (the next frame runs the detector on every square).
     pub fn reset(&mut self) {
         self.slots.clear();
+        self.held_dropped.clear();
+        self.swept = false;
     }
 
     /// The last frame's persons (at most `max_persons`), oldest tracked first.
@@ -178,11 +198,36 @@ impl MultiPoseEstimator {
             }
         }
 
-        // 2. The detector, for the lost and for newcomers.
-        let periodic = self.detect_every_frames > 0 && self.counters.frames % self.detect_every_frames as u64 == 0;
-        if self.next_slots.is_empty() || lost || periodic {
-            self.detect_newcomers(frame)?;
+        // 2. The detector, for the lost and for newcomers, at most two squares per frame so that
+        // no frame costs more than the tracked persons' landmark runs plus two detector runs.
+        let squares = self.square_count(frame);
+        if self.held_dropped.len() != squares {
+            self.held_dropped.clear();
+            self.held_dropped.resize(squares, 0);
         }
+        if !self.swept {
+            self.swept = true;
+            // Start-up: every square once, so that nobody already in view waits for a rotation.
+            for k in 0..squares {
+                self.run_square(frame, k)?;
+            }
+        } else if self.next_slots.is_empty() || lost {
+            self.run_square(frame, 0)?;
+            if squares > 1 {
+                let t = 1 + self.lost_rotation % (squares - 1);
+                self.lost_rotation += 1;
+                self.run_square(frame, t)?;
+            }
+        } else if self.detect_every_frames > 0 && self.counters.frames % self.detect_every_frames as u64 == 0 {
+            // The whole frame every other time, one tile in turn in between.
+            let p = self.periodic_rotation;
+            self.periodic_rotation += 1;
+            let k = if p % 2 == 0 || squares == 1 { 0 } else { 1 + (p / 2) as usize % (squares - 1) };
+            self.run_square(frame, k)?;
+        }
+        // A person over the maximum stays counted until the square that saw them is looked at
+        // again and shows nobody unaccounted for (fail-safe between the rotations).
+        self.dropped = self.held_dropped.iter().copied().max().unwrap_or(0);
 
         std::mem::swap(&mut self.slots, &mut self.next_slots);
         self.counters.frames += 1;
@@ -195,29 +240,50 @@ impl MultiPoseEstimator {
         Ok(&self.persons)
     }
 
-    fn detect_newcomers(&mut self, frame: &Frame) -> Result<(), Pose2dError> {
+    /// The tile grid: (columns, rows, side px); (0, 0, 0) without tiles. Square 0 is the whole
+    /// frame, letterboxed; squares 1.. are tiles of `detector_tile_px` (grown until at most
+    /// [`MAX_SQUARES`] - 1 fit), evenly spread and overlapping where the frame is not a multiple.
+    fn grid(&self, frame: &Frame) -> (usize, usize, f32) {
         let (w, h) = (frame.width as f32, frame.height as f32);
-        // The whole frame (letterboxed), then, with tiles on, a grid of squares of `tile_px` over
-        // the frame (evenly spread, overlapping where the frame is not a multiple): a person far
-        // away is larger there than in the letterboxed whole frame.
-        self.detect_in_square(frame, 0.5 * w, 0.5 * h, w.max(h))?;
-        let side = self.detector_tile_px as f32;
-        if side > 0.0 && side < w.max(h) {
-            let side = side.min(w.min(h));
-            let (nx, ny) = ((w / side).ceil() as usize, (h / side).ceil() as usize);
-            let at = |i: usize, n: usize, len: f32| 0.5 * side + i as f32 * (len - side) / (n - 1).max(1) as f32;
-            for iy in 0..ny {
-                for ix in 0..nx {
-                    self.detect_in_square(frame, at(ix, nx, w), at(iy, ny, h), side)?;
-                }
-            }
+        let mut side = self.detector_tile_px as f32;
+        if side <= 0.0 || side >= w.max(h) {
+            return (0, 0, 0.0);
         }
+        side = side.min(w.min(h));
+        while (w / side).ceil() * (h / side).ceil() > (MAX_SQUARES - 1) as f32 {
+            side *= 1.25;
+        }
+        ((w / side).ceil() as usize, (h / side).ceil() as usize, side)
+    }
+
+    fn square_count(&self, frame: &Frame) -> usize {
+        let (nx, ny, _) = self.grid(frame);
+        1 + nx * ny
+    }
+
+    /// Square `k`'s centre and side, px.
+    fn square(&self, frame: &Frame, k: usize) -> (f32, f32, f32) {
+        let (w, h) = (frame.width as f32, frame.height as f32);
+        if k == 0 {
+            return (0.5 * w, 0.5 * h, w.max(h));
+        }
+        let (nx, ny, side) = self.grid(frame);
+        let at = |i: usize, n: usize, len: f32| 0.5 * side + i as f32 * (len - side) / (n - 1).max(1) as f32;
+        let (ix, iy) = ((k - 1) % nx, (k - 1) / nx);
+        (at(ix, nx, w), at(iy, ny, h), side)
+    }
+
+    fn run_square(&mut self, frame: &Frame, k: usize) -> Result<(), Pose2dError> {
+        let (cx, cy, side) = self.square(frame, k);
+        let dropped = self.detect_in_square(frame, cx, cy, side)?;
+        self.held_dropped[k] = dropped;
         Ok(())
     }
 
     /// The detector on the square (`cx`, `cy`, `side`, px) of `frame`, then a landmark run for
     /// every detection that is not a person already reported.
-    fn detect_in_square(&mut self, frame: &Frame, cx: f32, cy: f32, side: f32) -> Result<(), Pose2dError> {
+    fn detect_in_square(&mut self, frame: &Frame, cx: f32, cy: f32, side: f32) -> Result<u8, Pose2dError> {
+        let mut dropped = 0u8;
         let (w, h) = (frame.width as f32, frame.height as f32);
         warp::warp_rect(
             frame,
@@ -245,7 +311,7 @@ impl MultiPoseEstimator {
             }
             if self.persons.len() >= self.max_persons {
                 // Someone nobody looks at: the tracker must know (Overflow doubt -> STOP).
-                self.dropped = self.dropped.saturating_add(1);
+                dropped = dropped.saturating_add(1);
                 continue;
             }
             self.est.tracked = None;
@@ -264,7 +330,7 @@ impl MultiPoseEstimator {
                 self.next_slots.push(Slot { next_roi, serial });
             }
         }
-        Ok(())
+        Ok(dropped)
     }
 
     /// Whether a detection's ROI is centred on one of this frame's persons' ROIs.
@@ -379,10 +445,13 @@ fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dy)
 }
 
-/// Checks `max_persons` (called by [`Pose2dConfig::validate`]).
-pub(super) fn validate_max_persons(n: usize) -> Result<(), String> {
-    if n == 0 || n > MAX_PERSONS_PER_CAMERA {
-        return Err(format!("max_persons = {n} (1..={MAX_PERSONS_PER_CAMERA})"));
+/// Checks `max_persons` and `detector_tile_px` (called by [`Pose2dConfig::validate`]).
+pub(super) fn validate(max_persons: usize, detector_tile_px: u32) -> Result<(), String> {
+    if max_persons == 0 || max_persons > MAX_PERSONS_PER_CAMERA {
+        return Err(format!("max_persons = {max_persons} (1..={MAX_PERSONS_PER_CAMERA})"));
+    }
+    if detector_tile_px != 0 && detector_tile_px < 128 {
+        return Err(format!("detector_tile_px = {detector_tile_px} (0 = no tiles, or at least 128)"));
     }
     Ok(())
 }
@@ -438,8 +507,9 @@ mod tests {
 
     #[test]
     fn max_persons_is_bounded_by_the_tracker_interface() {
-        assert!(validate_max_persons(0).is_err());
-        assert!(validate_max_persons(MAX_PERSONS_PER_CAMERA + 1).is_err());
-        assert!(validate_max_persons(4).is_ok());
+        assert!(validate(0, 720).is_err());
+        assert!(validate(MAX_PERSONS_PER_CAMERA + 1, 720).is_err());
+        assert!(validate(4, 720).is_ok() && validate(4, 0).is_ok());
+        assert!(validate(4, 16).unwrap_err().contains("detector_tile_px"));
     }
 }

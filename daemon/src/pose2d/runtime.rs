@@ -102,12 +102,13 @@ pub struct Pose2dConfig {
     /// Multi-person mode: most persons reported per camera frame (1..=8); more found are dropped
     /// and counted, which the tracker treats as a STOP-level doubt.
     pub max_persons: usize,
-    /// Multi-person mode: the detector runs every this many frames to find newcomers (as well as
-    /// whenever a tracked person is lost or nobody is tracked); 0 = only then.
+    /// Multi-person mode: every this many frames the detector looks at one more square (the whole
+    /// frame every other time, a tile in between) for newcomers; it also runs whenever a tracked
+    /// person is lost or nobody is tracked; 0 = only then.
     pub detect_every_frames: u32,
     /// Multi-person mode: besides the whole frame, run the detector on a grid of squares of this
-    /// side, px, over the frame (a distant person is larger there; each tile is one more detector
-    /// run whenever the detector runs); 0 = the whole frame only.
+    /// side, px, over the frame, one tile at a time (a distant person is larger there); 0 = the
+    /// whole frame only, else at least 128.
     pub detector_tile_px: u32,
 }
 
@@ -121,7 +122,7 @@ impl Default for Pose2dConfig {
             min_tracking_score: 0.5,
             refine_kernel: 9,
             max_persons: 4,
-            detect_every_frames: 10,
+            detect_every_frames: 5,
             detector_tile_px: 720,
         }
     }
@@ -163,7 +164,7 @@ impl Pose2dConfig {
         if self.refine_kernel % 2 == 0 || self.refine_kernel > 63 {
             return Err(format!("refine_kernel = {} (odd, at most 63)", self.refine_kernel));
         }
-        super::multi::validate_max_persons(self.max_persons)?;
+        super::multi::validate(self.max_persons, self.detector_tile_px)?;
         Ok(())
     }
 

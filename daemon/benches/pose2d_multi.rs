@@ -1,0 +1,96 @@
+//! The multi-person 2D stage's time per camera-frame with 1, 2 and 3 people in view, from the
+//! decoded RGB frame to every person's 15 joints, in its steady schedule (one landmark run per
+//! tracked person per frame; the whole-frame + tiled detector every `detect_every_frames` = 10
+//! frames). 1 person: cam03 (the participant alone); 2: cam01 (participant and the bystander at the
+//! back); 3: cam01 with cam02's bystander (the same woman, seen from the other side) pasted onto
+//! cam01's empty right-hand wall, frame by frame — a composite of two real frames, since no
+//! bundled video shows three people steadily. Frames are decoded up front and replayed forwards
+//! then backwards so that tracking follows a continuous motion. Also the single-person estimator
+//! on cam03 in the same run, for comparison.
+
+use std::hint::black_box;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use hal::frame::Frame;
+use hal::video::VideoSource;
+use hrc_guard::pose2d::{Mode, MultiPoseEstimator, Pose2dConfig, PoseEstimator};
+
+const FRAMES: usize = 40;
+
+fn frames(cam: &str) -> Vec<Frame> {
+    let path =
+        PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../data/pose2sim-demo/videos")).join(format!("{cam}.mp4"));
+    let mut src = VideoSource::open(&path).expect("bundled video (needs ffmpeg)");
+    let mut out = Vec::with_capacity(FRAMES);
+    let mut f = src.new_frame();
+    while out.len() < FRAMES && src.read_into(&mut f).expect("decodes") {
+        out.push(f.clone());
+    }
+    out
+}
+
+fn there_and_back(mut f: Vec<Frame>) -> Vec<Frame> {
+    let back: Vec<Frame> = f.iter().rev().cloned().collect();
+    f.extend(back);
+    f
+}
+
+/// cam02's bystander (x 720..880, y 430..930 px) pasted onto cam01 at x 900.
+fn three_people() -> Vec<Frame> {
+    let (mut a, b) = (frames("cam01"), frames("cam02"));
+    for (fa, fb) in a.iter_mut().zip(&b) {
+        let (wa, wb) = (fa.width as usize * 3, fb.width as usize * 3);
+        for y in 430..930 {
+            let src = &fb.rgb[y * wb + 720 * 3..y * wb + 880 * 3];
+            fa.rgb[y * wa + 900 * 3..y * wa + 1060 * 3].copy_from_slice(src);
+        }
+    }
+    a
+}
+
+fn multi(c: &mut Criterion) {
+    let cfg = Pose2dConfig::default();
+    let mut g = c.benchmark_group("pose2d_multi");
+    g.sample_size(20).measurement_time(Duration::from_secs(8)).warm_up_time(Duration::from_secs(2));
+    for (name, f) in [
+        ("1_person", there_and_back(frames("cam03"))),
+        ("2_persons", there_and_back(frames("cam01"))),
+        ("3_persons", there_and_back(three_people())),
+    ] {
+        let mut est = MultiPoseEstimator::new(&cfg).expect("models and libonnxruntime (run scripts/provision-models)");
+        let mut i = 0;
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let n = est.estimate(&f[i % f.len()]).expect("inference").len();
+                i += 1;
+                black_box(n)
+            })
+        });
+        let c = est.counters();
+        eprintln!(
+            "{name}: {} frames, {:.2} persons/frame (most {}), {:.3} detector runs/frame, {:.2} landmark runs/frame, {} dropped",
+            c.frames,
+            c.persons as f64 / c.frames as f64,
+            c.max_persons_in_frame,
+            c.detector_runs as f64 / c.frames as f64,
+            c.landmark_runs as f64 / c.frames as f64,
+            c.dropped
+        );
+    }
+    let f = there_and_back(frames("cam03"));
+    let mut est = PoseEstimator::new(&cfg).expect("models");
+    let mut i = 0;
+    g.bench_function("single_person_estimator_cam03", |b| {
+        b.iter(|| {
+            let p = est.estimate(&f[i % f.len()], Mode::Tracking).expect("inference");
+            i += 1;
+            black_box(p)
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, multi);
+criterion_main!(benches);
