@@ -6,7 +6,8 @@
 //! cam01's empty right-hand wall, frame by frame — a composite of two real frames, since no
 //! bundled video shows three people steadily. Frames are decoded up front and replayed forwards
 //! then backwards so that tracking follows a continuous motion. Also the single-person estimator
-//! on cam03 in the same run, for comparison.
+//! on cam03 in the same run, for comparison. Group `pose2d_multi_cpu` measures the calling thread's
+//! CPU time instead of wall time (the figure that holds on a loaded shared machine).
 
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -50,18 +51,44 @@ fn three_people() -> Vec<Frame> {
     a
 }
 
+/// CPU time this thread has run (Linux schedstat), for the `_cpu` group: with one intra-op thread
+/// per session ONNX Runtime infers on the calling thread, so this is the stage's own cost, without
+/// the time other processes on a loaded machine take from it.
+fn thread_cpu() -> Duration {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").expect("Linux schedstat");
+    Duration::from_nanos(text.split_whitespace().next().and_then(|v| v.parse().ok()).expect("schedstat ns"))
+}
+
 fn multi(c: &mut Criterion) {
     let cfg = Pose2dConfig::default();
-    let mut g = c.benchmark_group("pose2d_multi");
-    g.sample_size(20).measurement_time(Duration::from_secs(8)).warm_up_time(Duration::from_secs(2));
-    for (name, f) in [
+    let sets = [
         ("1_person", there_and_back(frames("cam03"))),
         ("2_persons", there_and_back(frames("cam01"))),
         ("3_persons", there_and_back(three_people())),
-    ] {
+    ];
+    let mut g = c.benchmark_group("pose2d_multi_cpu");
+    g.sample_size(20).measurement_time(Duration::from_secs(8)).warm_up_time(Duration::from_secs(2));
+    for (name, f) in &sets {
         let mut est = MultiPoseEstimator::new(&cfg).expect("models and libonnxruntime (run scripts/provision-models)");
         let mut i = 0;
-        g.bench_function(name, |b| {
+        g.bench_function(*name, |b| {
+            b.iter_custom(|iters| {
+                let t0 = thread_cpu();
+                for _ in 0..iters {
+                    black_box(est.estimate(&f[i % f.len()]).expect("inference").len());
+                    i += 1;
+                }
+                thread_cpu() - t0
+            })
+        });
+    }
+    g.finish();
+    let mut g = c.benchmark_group("pose2d_multi");
+    g.sample_size(20).measurement_time(Duration::from_secs(8)).warm_up_time(Duration::from_secs(2));
+    for (name, f) in &sets {
+        let mut est = MultiPoseEstimator::new(&cfg).expect("models and libonnxruntime (run scripts/provision-models)");
+        let mut i = 0;
+        g.bench_function(*name, |b| {
             b.iter(|| {
                 let n = est.estimate(&f[i % f.len()]).expect("inference").len();
                 i += 1;
