@@ -522,3 +522,48 @@ fn each_track_feeds_its_own_slot_one_pose_per_frame_set() {
     // Born on the second frame set, then one pose per frame set each.
     assert_eq!(slots, [(1, 9), (1, 9)]);
 }
+
+#[test]
+fn a_view_with_left_and_right_swapped_still_feeds_its_track() {
+    // BlazePose mirrors a person now and then (front/back confusion): on the Pose2Sim demo's cam02,
+    // frames 36-77. The track must keep that view rather than leave it unassociated (a STOP doubt).
+    use hrc_guard::tracking::association::reprojection_cost;
+    use hrc_guard::tracking::tracker::mirror_pose;
+    let mut s = Scene::new();
+    let mut tr = s.tracker(TrackerConfig::default());
+    let mut p = body(0.5, 0.3);
+    // Arms out to the sides (a T-pose), so that left and right are far apart in every view.
+    for (j, y) in [(3, 0.55), (4, -0.55), (5, 0.85), (6, -0.85)] {
+        p[j] = Some([0.5, 0.3 + y, 1.45]);
+    }
+    for _ in 0..5 {
+        s.step(&mut tr, &[(p, ALL)]);
+    }
+    assert_eq!(live(&tr).len(), 1);
+    let a = hrc_guard::tracking::AssociationConfig::default();
+    // The camera where the swapped pose fits the body worst: there it is over the gate as given.
+    let mut clean = Simulator::new(SimConfig { noise_px: 0.0, dropout: 0.0, outliers: 0.0, seed: 1 });
+    let swapped: Vec<f64> = (0..4)
+        .map(|c| {
+            let d = clean.detect(&s.rig.cameras[c], &p);
+            reprojection_cost(&s.rig.cameras[c], &p, &mirror_pose(&d), &a).unwrap_or(0.0)
+        })
+        .collect();
+    let c = (0..4).max_by(|&x, &y| swapped[x].total_cmp(&swapped[y])).unwrap();
+    assert!(swapped[c] > a.gate, "camera {c}: the mirrored view is only {} from the body", swapped[c]);
+    let id = live(&tr)[0].0;
+    for _ in 0..15 {
+        s.t_ns += FRAME_NS;
+        for (k, f) in s.frame.iter_mut().enumerate() {
+            f.reset(s.t_ns);
+            let d = s.sim.detect(&s.rig.cameras[k], &p);
+            f.push(if k == c { mirror_pose(&d) } else { d });
+        }
+        let r = tr.update(&s.frame).clone();
+        assert!(r.doubts.is_empty(), "{:?}", r.doubts);
+    }
+    let l = live(&tr);
+    assert_eq!(l.len(), 1);
+    assert_eq!(l[0].0, id, "same track");
+    assert!(near(l[0].1, centre(&p), 0.1), "{l:?}");
+}

@@ -249,6 +249,15 @@ struct Candidate {
     seen: bool,
 }
 
+/// Left and right joint pairs (DESIGN.md order) swapped.
+pub fn mirror_pose(p: &Pose2D) -> Pose2D {
+    let mut m = *p;
+    for (l, r) in [(1, 2), (3, 4), (5, 6), (7, 8), (9, 10), (11, 12), (13, 14)] {
+        m.swap(l, r);
+    }
+    m
+}
+
 /// What became of one 2D person in this frame set.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Fate {
@@ -268,6 +277,9 @@ pub struct Tracker<S = ()> {
     next_id: u32,
     report: FrameReport,
     fates: [[Fate; MAX_PERSONS_PER_CAMERA]; MAX_CAMERAS],
+    /// The person's left and right are swapped against its track (a 2D model's front/back
+    /// confusion): the track is fed the mirrored pose.
+    mirrored: [[bool; MAX_PERSONS_PER_CAMERA]; MAX_CAMERAS],
     predicted: [Positions; MAX_TRACKS],
 }
 
@@ -334,6 +346,7 @@ impl<S: PersonSlot> Tracker<S> {
             next_id: 1,
             report: FrameReport::default(),
             fates: [[Fate::Free; MAX_PERSONS_PER_CAMERA]; MAX_CAMERAS],
+            mirrored: [[false; MAX_PERSONS_PER_CAMERA]; MAX_CAMERAS],
             predicted: [[None; NUM_JOINTS]; MAX_TRACKS],
         })
     }
@@ -378,6 +391,7 @@ impl<S: PersonSlot> Tracker<S> {
         self.report.deaths = 0;
         self.report.ambiguous_views = 0;
         for (c, cp) in frame[..cams].iter().enumerate() {
+            self.mirrored[c] = [false; MAX_PERSONS_PER_CAMERA];
             for (d, fate) in self.fates[c].iter_mut().enumerate() {
                 let usable = cp
                     .persons
@@ -419,6 +433,7 @@ impl<S: PersonSlot> Tracker<S> {
         let camera = &self.rig.cameras[c];
         // cost[t][d]; INFINITY where not comparable or over the gate.
         let mut cost = [[f64::INFINITY; MAX_PERSONS_PER_CAMERA]; MAX_TRACKS];
+        let mut mirror = [[false; MAX_PERSONS_PER_CAMERA]; MAX_TRACKS];
         let mut pairs: heapless::Vec<(f64, u8, u8), { MAX_TRACKS * MAX_PERSONS_PER_CAMERA }> = heapless::Vec::new();
         for (t, track) in self.tracks.iter().enumerate() {
             if !track.live {
@@ -428,8 +443,17 @@ impl<S: PersonSlot> Tracker<S> {
                 if self.fates[c][d] != Fate::Free {
                     continue;
                 }
-                if let Some(x) = reprojection_cost(camera, &self.predicted[t], p, &a).filter(|x| *x <= a.gate) {
+                // The pose as given, or left/right swapped if that fits the track better.
+                let straight = reprojection_cost(camera, &self.predicted[t], p, &a);
+                let swapped = reprojection_cost(camera, &self.predicted[t], &mirror_pose(p), &a);
+                let (best, m) = match (straight, swapped) {
+                    (Some(x), Some(y)) if y < x => (Some(y), true),
+                    (None, Some(y)) => (Some(y), true),
+                    (x, _) => (x, false),
+                };
+                if let Some(x) = best.filter(|x| *x <= a.gate) {
                     cost[t][d] = x;
+                    mirror[t][d] = m;
                     let _ = pairs.push((x, t as u8, d as u8));
                 }
             }
@@ -458,6 +482,7 @@ impl<S: PersonSlot> Tracker<S> {
                 continue;
             }
             self.fates[c][d] = Fate::Track(t as u8);
+            self.mirrored[c][d] = mirror[t][d];
             self.tracks[t].views[c] = Some(d as u8);
             track_done[t] = true;
         }
@@ -635,8 +660,13 @@ impl<S: PersonSlot> Tracker<S> {
         for t in self.tracks.iter_mut().filter(|t| t.live) {
             let seen = t.views[..cams].iter().any(Option::is_some);
             for (c, cp) in frame[..cams].iter().enumerate() {
-                let pose = t.views[c].and_then(|d| cp.persons.get(d as usize)).unwrap_or(&EMPTY_POSE2D);
-                t.filter.update(c, cp.timestamp_ns, pose);
+                let view = t.views[c].and_then(|d| cp.persons.get(d as usize).map(|p| (d, p)));
+                let pose = match view {
+                    Some((d, p)) if self.mirrored[c][d as usize] => mirror_pose(p),
+                    Some((_, p)) => *p,
+                    None => EMPTY_POSE2D,
+                };
+                t.filter.update(c, cp.timestamp_ns, &pose);
             }
             if seen {
                 t.last_seen_ns = now;
@@ -658,8 +688,10 @@ impl<S: PersonSlot> Tracker<S> {
             let est = positions(&t.estimate);
             let (mut given, mut misfit) = (0, 0);
             for (c, cp) in frame[..cams].iter().enumerate() {
-                let Some(p) = t.views[c].and_then(|d| cp.persons.get(d as usize)) else { continue };
-                if let Some(x) = reprojection_cost(&self.rig.cameras[c], &est, p, &self.cfg.association) {
+                let Some(d) = t.views[c] else { continue };
+                let Some(p) = cp.persons.get(d as usize) else { continue };
+                let p = if self.mirrored[c][d as usize] { mirror_pose(p) } else { *p };
+                if let Some(x) = reprojection_cost(&self.rig.cameras[c], &est, &p, &self.cfg.association) {
                     given += 1;
                     misfit += usize::from(x > self.cfg.max_fit);
                 }
