@@ -23,6 +23,9 @@ pub struct ApplianceConfig {
     /// Fusion settings.
     #[serde(default)]
     pub fusion: FusionSection,
+    /// Incident records on every STOP; none if absent.
+    #[serde(default)]
+    pub incident: Option<IncidentSection>,
     /// Prometheus text metrics on this address (localhost only), e.g. "127.0.0.1:9187"; none if absent.
     pub metrics_addr: Option<String>,
 }
@@ -86,6 +89,41 @@ impl Default for FusionSection {
     }
 }
 
+/// `[incident]`: the last seconds of input before every STOP, kept on disk.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IncidentSection {
+    /// Folder of the incident records (relative to this file's folder; created if missing).
+    pub dir: PathBuf,
+    /// Seconds of frame sets kept before each STOP.
+    pub seconds: f64,
+    /// Keep the frames' pixels (RGB24) too; else sets, 2D detections and decisions only.
+    #[serde(default = "default_true")]
+    pub frames: bool,
+    /// The two rings' frame memory may not exceed this, MiB (checked at start-up).
+    #[serde(default = "default_ring_mib")]
+    pub max_memory_mib: f64,
+}
+
+fn default_true() -> bool {
+    true
+}
+
+fn default_ring_mib() -> f64 {
+    256.0
+}
+
+impl IncidentSection {
+    /// Frame memory of both rings for `cameras` cameras, MiB.
+    pub fn memory_mib(&self, cameras: usize, width: u32, height: u32, fps: u32) -> f64 {
+        if !self.frames {
+            return 0.0;
+        }
+        let sets = (self.seconds * f64::from(fps)).ceil();
+        2.0 * sets * cameras as f64 * f64::from(width) * f64::from(height) * 3.0 / (1u64 << 20) as f64
+    }
+}
+
 /// `[supervisor]`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -136,6 +174,9 @@ impl ApplianceConfig {
         resolve(&mut c.safety);
         c.pose2d.detections.as_mut().map(resolve);
         c.pose2d.calibration.as_mut().map(resolve);
+        if let Some(i) = c.incident.as_mut() {
+            resolve(&mut i.dir);
+        }
         c.check().map_err(err)?;
         Ok(c)
     }
@@ -180,6 +221,14 @@ impl ApplianceConfig {
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("supervisor.{k} = {v}: must be > 0"));
+            }
+        }
+        if let Some(i) = &self.incident {
+            if !(i.seconds.is_finite() && (0.1..=60.0).contains(&i.seconds)) {
+                return Err(format!("incident.seconds = {}: must be 0.1..=60", i.seconds));
+            }
+            if !(i.max_memory_mib.is_finite() && i.max_memory_mib > 0.0) {
+                return Err(format!("incident.max_memory_mib = {}: must be > 0", i.max_memory_mib));
             }
         }
         if let Some(a) = &self.metrics_addr {

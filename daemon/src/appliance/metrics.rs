@@ -33,6 +33,13 @@ pub fn render(shared: &Shared, start_ns: u64) -> String {
         "# TYPE hrc_supervisor_faults_total counter\nhrc_supervisor_faults_total {}",
         shared.supervisor_faults.load(Relaxed)
     );
+    for (name, v) in [
+        ("hrc_incidents_written_total", &shared.incidents_written),
+        ("hrc_incident_errors_total", &shared.incident_errors),
+        ("hrc_incidents_skipped_total", &shared.incidents_skipped),
+    ] {
+        let _ = writeln!(s, "# TYPE {name} counter\n{name} {}", v.load(Relaxed));
+    }
     let _ = writeln!(s, "# TYPE hrc_frame_sets_total counter\nhrc_frame_sets_total {}", shared.sets.load(Relaxed));
     let _ = writeln!(
         s,

@@ -7,6 +7,8 @@
 //! - the output thread ([`outputs`]), which is also the supervisor: it drives GPIO and CAN every
 //!   cycle from the published decision, and forces STOP on every output when a thread misses its
 //!   deadline, dies, or an output fails;
+//! - incident records ([`incident`]): the last seconds before every STOP, written by their own
+//!   thread in the recording format ([`recording`], also `hrc-guard record`'s);
 //! - metrics ([`metrics`], Prometheus text on localhost) and systemd notification ([`notify`]).
 //!
 //! Shared state is atomics ([`shared`]), so no thread can block another's safety path.
@@ -14,11 +16,13 @@
 pub mod capture;
 pub mod config;
 pub mod frameset;
+pub mod incident;
 pub mod metrics;
 pub mod notify;
 pub mod outputs;
 pub mod pipeline;
 pub mod realtime;
+pub mod recording;
 pub mod shared;
 pub mod stage;
 pub mod wire;

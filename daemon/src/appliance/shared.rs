@@ -123,6 +123,12 @@ pub struct Shared {
     pub supervisor_faults: AtomicU64,
     /// Output write errors.
     pub output_errors: AtomicU64,
+    /// Incident records written.
+    pub incidents_written: AtomicU64,
+    /// Incident records that failed to write (logged; the decision is not touched).
+    pub incident_errors: AtomicU64,
+    /// STOPs with no incident record because the previous one was still being written.
+    pub incidents_skipped: AtomicU64,
     /// Set on SIGTERM/SIGINT: outputs go to STOP and the threads end.
     pub shutdown: AtomicBool,
 }
@@ -162,6 +168,9 @@ impl Shared {
             output_changes: AtomicU64::new(0),
             supervisor_faults: AtomicU64::new(0),
             output_errors: AtomicU64::new(0),
+            incidents_written: AtomicU64::new(0),
+            incident_errors: AtomicU64::new(0),
+            incidents_skipped: AtomicU64::new(0),
             shutdown: AtomicBool::new(false),
         }
     }

@@ -9,7 +9,9 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 
+use crate::appliance::incident::{IncidentRecorder, IncidentSettings};
 use crate::appliance::outputs::Outputs;
+use crate::appliance::recording::{CameraInfo, Manifest};
 use crate::appliance::pipeline::Pipeline;
 use crate::appliance::shared::Shared;
 use crate::appliance::stage::{Absent, BlazePose, Pose2dStage, Recorded};
@@ -40,6 +42,18 @@ fn install_signal_handlers() {
         // SAFETY: the handler only stores to a static atomic, which is async-signal-safe.
         unsafe { libc::signal(sig, on_signal as *const () as libc::sighandler_t) };
     }
+}
+
+/// The recording's camera list for the configured cameras `(name, device)`.
+pub fn camera_infos(cams: &[(String, String)], cfg: &ApplianceConfig) -> Vec<CameraInfo> {
+    cams.iter()
+        .map(|(name, device)| CameraInfo {
+            name: name.clone(),
+            device: device.clone(),
+            width: cfg.capture.width,
+            height: cfg.capture.height,
+        })
+        .collect()
 }
 
 /// Runs the daemon.
@@ -164,6 +178,28 @@ pub fn run(a: RunArgs) -> Result<()> {
         std::thread::Builder::new().name(format!("capture-{name}")).spawn(move || capture::run(i, cc, shared, tx))?;
     }
     drop(tx);
+    let incident = match &cfg.incident {
+        Some(i) => {
+            let mib = i.memory_mib(cams.len(), cfg.capture.width, cfg.capture.height, cfg.capture.fps);
+            if mib > i.max_memory_mib {
+                bail!(
+                    "{}: incident: {} s of {}x{} frames at {} fps from {} cameras need {mib:.0} MiB (two rings), over \
+                     incident.max_memory_mib = {}; shorten incident.seconds or set incident.frames = false",
+                    a.config.display(),
+                    i.seconds,
+                    cfg.capture.width,
+                    cfg.capture.height,
+                    cfg.capture.fps,
+                    cams.len(),
+                    i.max_memory_mib
+                );
+            }
+            let settings = IncidentSettings { dir: i.dir.clone(), seconds: i.seconds, frames: i.frames };
+            let manifest = Manifest::new("incident", cfg.capture.fps, i.frames, stage.name(), camera_infos(&cams, &cfg));
+            Some(IncidentRecorder::start(&settings, manifest, Arc::clone(&shared))?)
+        }
+        None => None,
+    };
     let pipeline = Pipeline {
         shared: Arc::clone(&shared),
         rx,
@@ -175,6 +211,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         frozen_after_frames: cfg.capture.frozen_after_frames,
         pose2d_budget_us: (cfg.supervisor.pose2d_budget_ms * 1e3) as u64,
         fusion_budget_us: (cfg.supervisor.fusion_budget_ms * 1e3) as u64,
+        incident,
     };
     std::thread::Builder::new().name("pipeline".into()).spawn(move || pipeline.run())?;
     if let Some(addr) = &cfg.metrics_addr {
