@@ -1,0 +1,238 @@
+//! Incident records from the real pipeline: the four bundled demo videos (Pose2Sim balancing
+//! trial, real pixels, every third pixel kept) are fed as the capture threads feed the pipeline
+//! (latest frame + frame event), the recorded 2D detections of the same trial, the particle
+//! filter and the safety engine run as in `hrc-guard run`, the outputs reach RUN; then a camera is
+//! unplugged, the engine goes to STOP, and an incident record must appear on disk holding the
+//! sets from before the STOP with the very frames that were fed. A second test points the
+//! incident folder at an unwritable place: the write fails, is counted, and the decision is the
+//! engine's as before.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::Ordering::Relaxed;
+use std::sync::mpsc::{SyncSender, sync_channel};
+use std::time::{Duration, Instant};
+
+use calibration::RigSource;
+use hal::can::{Reason, WireState};
+use hal::clock::kernel_monotonic_ns;
+use hal::frame::Frame;
+use hal::video::VideoSource;
+use hrc_guard::appliance::capture::FrameEvent;
+use hrc_guard::appliance::frameset::Member;
+use hrc_guard::appliance::incident::{IncidentRecorder, IncidentSettings};
+use hrc_guard::appliance::pipeline::{Pipeline, Running};
+use hrc_guard::appliance::recording::{CameraInfo, Manifest, RecordingReader};
+use hrc_guard::appliance::shared::Shared;
+use hrc_guard::appliance::stage::Recorded;
+use hrc_guard::fusion::{FusionConfig, ParticleFilter};
+use hrc_guard::safety::{Engine, MAX_CAMERAS, SafetyConfig};
+
+const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+const NAMES: [&str; 4] = ["cam01", "cam02", "cam03", "cam04"];
+const FPS: u32 = 15;
+const STEP: usize = 3;
+const W: u32 = 1080 / STEP as u32;
+const H: u32 = 1920 / STEP as u32;
+
+/// Every STEP-th pixel of the top-left 1080x1920 of `src`.
+fn shrink(src: &Frame, out: &mut Frame) {
+    for y in 0..H as usize {
+        for x in 0..W as usize {
+            let s = ((y * STEP) * src.width as usize + x * STEP) * 3;
+            let d = (y * W as usize + x) * 3;
+            out.rgb[d..d + 3].copy_from_slice(&src.rgb[s..s + 3]);
+        }
+    }
+}
+
+struct Rig {
+    shared: Arc<Shared>,
+    tx: SyncSender<FrameEvent>,
+    run: Running,
+    videos: Vec<VideoSource>,
+    raw: Vec<Frame>,
+    seq: u64,
+    /// (camera, sequence) -> the pixels fed.
+    fed: HashMap<(usize, u64), Vec<u8>>,
+}
+
+fn rig(incident_dir: PathBuf) -> Rig {
+    let cams: Vec<(String, String)> = NAMES.iter().map(|n| (n.to_string(), format!("{n}.mp4"))).collect();
+    let shared = Arc::new(Shared::new(&cams, W, H));
+    let demo = Path::new(ROOT).join("data/pose2sim-demo");
+    let rig = RigSource::Pose2Sim(demo.join("calibration/Calib_qualisys.toml")).load().unwrap();
+    let names: Vec<String> = NAMES.iter().map(|s| s.to_string()).collect();
+    let stage = Recorded::load(&demo.join("pose-associated"), &rig, &names).unwrap();
+    let mut idx = [0usize; MAX_CAMERAS];
+    for (i, n) in names.iter().enumerate() {
+        idx[i] = rig.index_of_loose(n).unwrap();
+    }
+    let fc = FusionConfig { particles_per_joint: 64, observation_window_ms: 110.0, ..FusionConfig::default() };
+    let pf = ParticleFilter::new(&rig, fc);
+    let safety = SafetyConfig::load(&Path::new(ROOT).join("tests/vm/guest/safety.toml")).unwrap();
+    let infos: Vec<CameraInfo> = cams
+        .iter()
+        .map(|(n, d)| CameraInfo { name: n.clone(), device: d.clone(), width: W, height: H })
+        .collect();
+    let settings = IncidentSettings { dir: incident_dir, seconds: 1.0, frames: true };
+    let incident =
+        IncidentRecorder::start(&settings, Manifest::new("incident", FPS, true, "recorded", infos), Arc::clone(&shared))
+            .unwrap();
+    let (tx, rx) = sync_channel(64);
+    let pipeline = Pipeline {
+        shared: Arc::clone(&shared),
+        rx,
+        stage: Box::new(stage),
+        fusion: Some((pf, idx)),
+        engine: Engine::new(safety),
+        fps: FPS,
+        tolerance_ns: 40_000_000,
+        frozen_after_frames: 5,
+        pose2d_budget_us: 80_000,
+        fusion_budget_us: 200_000,
+        incident: Some(incident),
+    };
+    let videos: Vec<VideoSource> =
+        NAMES.iter().map(|n| VideoSource::open(&demo.join(format!("videos/{n}.mp4"))).unwrap()).collect();
+    let raw = videos.iter().map(VideoSource::new_frame).collect();
+    Rig { shared, tx, run: pipeline.start(), videos, raw, seq: 0, fed: HashMap::new() }
+}
+
+impl Rig {
+    /// One frame period: each connected camera delivers its next video frame, then one pipeline
+    /// cycle runs.
+    fn tick(&mut self, unplugged: Option<usize>) {
+        let t_next = Instant::now() + Duration::from_nanos(1_000_000_000 / u64::from(FPS));
+        for c in 0..NAMES.len() {
+            let cam = &self.shared.cameras[c];
+            if unplugged == Some(c) {
+                cam.connected.store(false, Relaxed);
+                continue;
+            }
+            assert!(self.videos[c].read_into(&mut self.raw[c]).unwrap(), "{}: video too short", NAMES[c]);
+            let mut f = Frame::new(W, H);
+            shrink(&self.raw[c], &mut f);
+            f.timestamp_ns = kernel_monotonic_ns();
+            f.sequence = self.seq;
+            self.fed.insert((c, self.seq), f.rgb.clone());
+            let ts = f.timestamp_ns;
+            *cam.latest.lock().unwrap() = f;
+            cam.last_frame_ns.store(ts, Relaxed);
+            cam.connected.store(true, Relaxed);
+            cam.heartbeat_ns.store(ts, Relaxed);
+            self.tx.send((c, Member { timestamp_ns: ts, slot: self.seq as u32 })).unwrap();
+        }
+        self.seq += 1;
+        assert!(self.run.step());
+        // The outputs follow the engine here (no supervisor fault in this test).
+        self.shared.output.store(&self.shared.decision.load());
+        std::thread::sleep(t_next.saturating_duration_since(Instant::now()));
+    }
+
+    /// Runs until the engine says RUN (at most 60 frames).
+    fn reach_run(&mut self) {
+        for _ in 0..60 {
+            self.tick(None);
+            if self.shared.decision.load().state == WireState::Run {
+                return;
+            }
+        }
+        panic!("no RUN within 60 frames: {:?}", self.shared.decision.load());
+    }
+}
+
+fn wait_for(what: &str, f: impl Fn() -> bool) {
+    let t0 = Instant::now();
+    while !f() {
+        assert!(t0.elapsed() < Duration::from_secs(20), "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn a_stop_leaves_an_incident_record_with_the_frames_from_before_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("incidents");
+    let mut r = rig(dir.clone());
+    r.reach_run();
+    // Twenty more frames in RUN: more than the ring holds (1 s = 15 sets).
+    for _ in 0..20 {
+        r.tick(None);
+    }
+    assert_eq!(r.shared.decision.load().state, WireState::Run);
+    assert_eq!(r.shared.incidents_written.load(Relaxed), 0, "no incident while running");
+    let stop_after_seq = r.seq;
+    let mut ticks = 0;
+    while r.shared.decision.load().state != WireState::Stop {
+        r.tick(Some(2));
+        ticks += 1;
+        assert!(ticks < 30, "unplugging cam03 must stop the robot");
+    }
+    assert_eq!(r.shared.decision.load().reason, Reason::CameraFault);
+    let stop_ns = kernel_monotonic_ns();
+    wait_for("the incident record", || r.shared.incidents_written.load(Relaxed) == 1);
+    assert_eq!(r.shared.incident_errors.load(Relaxed), 0);
+    assert_eq!(r.run.incident().unwrap().held(), 0, "the spare ring took over, empty");
+
+    let entries: Vec<PathBuf> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
+    assert_eq!(entries.len(), 1, "one record, no temp left: {entries:?}");
+    let name = entries[0].file_name().unwrap().to_string_lossy().into_owned();
+    assert!(name.starts_with("incident-") && name.ends_with("-camera_fault"), "{name}");
+    let rec = RecordingReader::open(&entries[0]).unwrap();
+    let m = rec.manifest();
+    assert_eq!(m.kind, "incident");
+    assert_eq!(m.incident.as_ref().unwrap().reason, "camera_fault");
+    assert_eq!(m.sets, Some(15), "the ring is full: the last second before the STOP");
+    let sets = rec.read_all().unwrap();
+    assert_eq!(sets.len(), 15);
+    let mut frames_checked = 0;
+    for w in sets.windows(2) {
+        assert!(w[0].header.reference_ns < w[1].header.reference_ns, "oldest first, in order");
+    }
+    for s in &sets {
+        assert!(s.header.reference_ns <= stop_ns);
+        for (c, (m, f)) in s.header.members.iter().zip(&s.frames).enumerate() {
+            let Some(m) = m else { continue };
+            let pose = m.pose.as_ref().expect("the stage's detections are kept");
+            assert!(pose.iter().flatten().count() >= 5, "cam{c}: a recorded pose");
+            let f = f.as_ref().expect("a member's frame is kept");
+            assert_eq!((f.width, f.height), (W, H));
+            let fed = r.fed.get(&(c, f.sequence)).expect("a frame that was fed");
+            assert!(fed == &f.rgb, "cam{c} seq {}: the pixels fed", f.sequence);
+            frames_checked += 1;
+        }
+    }
+    assert!(frames_checked >= 15 * 3, "{frames_checked} frames compared");
+    let states: Vec<u8> = sets.iter().map(|s| s.header.state.unwrap()).collect();
+    assert!(states[..10].iter().all(|&s| s == WireState::Run as u8), "RUN before the unplug: {states:?}");
+    assert_eq!(*states.last().unwrap(), WireState::Stop as u8, "ends at the STOP: {states:?}");
+    let last_seq = sets.last().unwrap().frames.iter().flatten().map(|f| f.sequence).max().unwrap();
+    assert!(last_seq >= stop_after_seq, "includes the frames up to the STOP");
+    assert!(sets[0].frames.iter().flatten().all(|f| f.sequence + 15 >= last_seq), "only the last second");
+}
+
+#[test]
+fn a_failed_incident_write_is_counted_and_changes_no_decision() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("not-a-dir");
+    std::fs::write(&file, b"x").unwrap();
+    let mut r = rig(file.join("incidents"));
+    r.reach_run();
+    for _ in 0..5 {
+        r.tick(None);
+    }
+    while r.shared.decision.load().state != WireState::Stop {
+        r.tick(Some(0));
+    }
+    wait_for("the failed write to be counted", || r.shared.incident_errors.load(Relaxed) == 1);
+    assert_eq!(r.shared.incidents_written.load(Relaxed), 0);
+    // The pipeline goes on deciding, and the decision is the engine's own.
+    for _ in 0..5 {
+        r.tick(Some(0));
+    }
+    let d = r.shared.decision.load();
+    assert_eq!((d.state, d.reason), (WireState::Stop, Reason::CameraFault));
+    assert_eq!(std::fs::read(&file).unwrap(), b"x");
+}
