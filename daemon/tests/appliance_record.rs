@@ -236,3 +236,77 @@ fn a_failed_incident_write_is_counted_and_changes_no_decision() {
     assert_eq!((d.state, d.reason), (WireState::Stop, Reason::CameraFault));
     assert_eq!(std::fs::read(&file).unwrap(), b"x");
 }
+
+fn record_config(dir: &Path) -> PathBuf {
+    let root = Path::new(ROOT).canonicalize().unwrap();
+    let cfg = dir.join("appliance.toml");
+    let text = format!(
+        "safety = \"{r}/tests/vm/guest/safety.toml\"\n[capture]\nwidth = 320\nheight = 180\nfps = 15\n\
+         format = \"yuyv\"\nframe_set_tolerance_ms = 40.0\n[pose2d]\nstage = \"recorded\"\n\
+         detections = \"{r}/data/pose2sim-demo/pose-associated\"\n\
+         calibration = \"{r}/data/pose2sim-demo/calibration/Calib_qualisys.toml\"\n",
+        r = root.display()
+    );
+    std::fs::write(&cfg, text).unwrap();
+    cfg
+}
+
+#[test]
+fn record_writes_the_videos_frame_sets_and_reads_back_identically() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = record_config(tmp.path());
+    let out = tmp.path().join("rec");
+    let videos = Path::new(ROOT).join("data/pose2sim-demo/videos");
+    let bin = env!("CARGO_BIN_EXE_hrc-guard");
+    let run = |out: &Path| {
+        std::process::Command::new(bin)
+            .arg("record")
+            .arg(&cfg)
+            .arg("--videos")
+            .arg(&videos)
+            .arg("--out")
+            .arg(out)
+            .args(["--max-sets", "4", "--segment-sets", "3", "--json"])
+            .output()
+            .unwrap()
+    };
+    let o = run(&out);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let doc: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON document on stdout");
+    assert_eq!(doc["sets"], 4);
+    assert_eq!(doc["detections"], true);
+
+    let rec = RecordingReader::open(&out).unwrap();
+    assert_eq!(rec.segments().len(), 2, "3 + 1 sets");
+    assert!(rec.incomplete().is_empty());
+    let m = rec.manifest();
+    assert_eq!((m.kind.as_str(), m.sets, m.stage.as_str()), ("record", Some(4), "recorded"));
+    assert_eq!(m.cameras.iter().map(|c| c.name.as_str()).collect::<Vec<_>>(), NAMES);
+    let sets = rec.read_all().unwrap();
+    assert_eq!(sets.len(), 4);
+    for (c, name) in NAMES.iter().enumerate() {
+        let mut v = VideoSource::open(&videos.join(format!("{name}.mp4"))).unwrap();
+        let mut f = v.new_frame();
+        for (i, s) in sets.iter().enumerate() {
+            assert!(v.read_into(&mut f).unwrap());
+            let got = s.frames[c].as_ref().unwrap_or_else(|| panic!("{name} set {i}: no frame"));
+            assert!(got.rgb == f.rgb, "{name} set {i}: the video's frame {i}, byte for byte");
+            assert_eq!(got.timestamp_ns, f.timestamp_ns);
+            let member = s.header.members[c].as_ref().unwrap();
+            assert!(member.pose.as_ref().unwrap().iter().flatten().count() >= 5, "{name} set {i}: detections");
+        }
+    }
+    for w in sets.windows(2) {
+        assert!(w[1].header.reference_ns > w[0].header.reference_ns);
+    }
+
+    // A recording is never overwritten; an unwritable place is a clear error, exit code 1.
+    let again = run(&out);
+    assert_eq!(again.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("not empty"));
+    std::fs::write(tmp.path().join("file"), b"x").unwrap();
+    let bad = run(&tmp.path().join("file/rec"));
+    assert_eq!(bad.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(err.contains("file/rec") && err.contains("create directory"), "{err}");
+}

@@ -23,7 +23,7 @@ use crate::safety::MAX_CAMERAS;
 use crate::skeleton::{EMPTY_POSE2D, Pose2D};
 
 use super::frameset::{FrameSet, Member};
-use super::recording::{CameraInfo, IncidentInfo, Manifest, MemberRecord, RecordingWriter, SetHeader, pose_record, unix_now_s};
+use super::recording::{CameraInfo, FrameStamp, IncidentInfo, Manifest, MemberRecord, RecordingWriter, SetHeader, pose_record, unix_now_s};
 use super::shared::Shared;
 
 /// `[incident]` of the appliance config, resolved.
@@ -143,7 +143,7 @@ impl Ring {
                     s.members[c].map(|m| MemberRecord {
                         timestamp_ns: m.timestamp_ns,
                         sequence: u64::from(m.slot),
-                        frame_timestamp_ns: s.frame_ok[c].then(|| s.frames[c].timestamp_ns),
+                        frame: s.frame_ok[c].then(|| FrameStamp { timestamp_ns: s.frames[c].timestamp_ns, sequence: s.frames[c].sequence }),
                         pose: Some(pose_record(&s.poses[c])),
                     })
                 })

@@ -123,11 +123,21 @@ pub struct MemberRecord {
     pub timestamp_ns: u64,
     /// The source's sequence number.
     pub sequence: u64,
-    /// The stored frame's own timestamp, ns, if a frame follows the header for this camera
-    /// (the newest frame when the set was taken: it can be a frame newer than the member).
-    pub frame_timestamp_ns: Option<u64>,
+    /// The stored frame's own stamp, if a frame follows the header for this camera. It is the
+    /// camera's newest frame when the set was taken, which can be one frame newer than the member
+    /// (the capture threads keep only the newest frame).
+    pub frame: Option<FrameStamp>,
     /// The 2D detection: per joint (x px, y px, confidence), if the stage produced one.
     pub pose: Option<Vec<Option<(f64, f64, f64)>>>,
+}
+
+/// A stored frame's own timestamp and sequence number.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FrameStamp {
+    /// Kernel timestamp, ns.
+    pub timestamp_ns: u64,
+    /// The source's sequence number.
+    pub sequence: u64,
 }
 
 /// One frame set's header.
@@ -297,7 +307,7 @@ impl RecordingWriter {
             });
         }
         for (c, m) in header.members.iter().enumerate() {
-            let has = m.as_ref().is_some_and(|m| m.frame_timestamp_ns.is_some());
+            let has = m.as_ref().is_some_and(|m| m.frame.is_some());
             let given = frames.get(c).copied().flatten();
             match (has, given) {
                 (false, None) => {}
@@ -376,7 +386,7 @@ impl RecordingWriter {
 pub struct ReadSet {
     /// Its header.
     pub header: SetHeader,
-    /// Per camera, its frame if stored (timestamp = the frame's own, sequence = the member's).
+    /// Per camera, its frame if stored (with the frame's own timestamp and sequence).
     pub frames: Vec<Option<Frame>>,
 }
 
@@ -482,13 +492,13 @@ impl RecordingReader {
                 let mut frames = Vec::with_capacity(header.members.len());
                 for (c, m) in header.members.iter().enumerate() {
                     let frame = match m {
-                        Some(m) if m.frame_timestamp_ns.is_some() => {
+                        Some(MemberRecord { frame: Some(stamp), .. }) => {
                             let cam = &self.manifest.cameras[c];
                             let mut fr = Frame::new(cam.width, cam.height);
                             r.read_exact(&mut fr.rgb)
                                 .map_err(|e| bad(format!("camera {}: truncated frame ({e})", cam.name)))?;
-                            fr.timestamp_ns = m.frame_timestamp_ns.unwrap_or(m.timestamp_ns);
-                            fr.sequence = m.sequence;
+                            fr.timestamp_ns = stamp.timestamp_ns;
+                            fr.sequence = stamp.sequence;
                             Some(fr)
                         }
                         _ => None,
@@ -527,7 +537,7 @@ mod tests {
         let m = |ts: u64, fr: bool| MemberRecord {
             timestamp_ns: ts,
             sequence: i,
-            frame_timestamp_ns: fr.then_some(ts + 1),
+            frame: fr.then_some(FrameStamp { timestamp_ns: ts + 1, sequence: i + 1 }),
             pose: Some(pose_record(&crate::skeleton::EMPTY_POSE2D)),
         };
         SetHeader {

@@ -10,6 +10,7 @@ mod demo;
 pub mod detect;
 mod eval;
 mod measure;
+mod record;
 mod run;
 
 use clap::{Parser, Subcommand};
@@ -46,6 +47,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// Receive and validate the CAN safety stream (CRC, inverted copy, counter, timeout).
     CanMonitor(can_monitor::CanMonitorArgs),
+    /// Write synchronized frame sets (frames and 2D detections) to disk for replay and training.
+    Record(record::RecordArgs),
     /// Inject a fault and time the outputs' way to STOP (virtual-hardware tests, commissioning).
     MeasureReaction(measure::MeasureArgs),
     /// Train the activity model from labelled recordings (placed in the virtual lab, fused).
@@ -76,6 +79,7 @@ pub fn main() -> std::process::ExitCode {
         Command::Run(a) => run::run(a),
         Command::CanMonitor(a) => can_monitor::run(a),
         Command::MeasureReaction(a) => measure::run(a),
+        Command::Record(a) => record::run(a),
         Command::Train(a) => activity::run_train(a),
     };
     match result {

@@ -56,32 +56,32 @@ pub fn camera_infos(cams: &[(String, String)], cfg: &ApplianceConfig) -> Vec<Cam
         .collect()
 }
 
-/// Runs the daemon.
-pub fn run(a: RunArgs) -> Result<()> {
-    let cfg = ApplianceConfig::load(&a.config)?;
-    let safety = SafetyConfig::load(&cfg.safety).with_context(|| format!("{}: safety config", cfg.safety.display()))?;
-    let cams: Vec<(String, String)> =
-        safety.cameras.camera.iter().map(|c| (c.name.clone(), c.device.clone())).collect();
-    if cams.is_empty() || cams.len() > MAX_CAMERAS {
-        bail!("{}: {} cameras configured, need 1..={MAX_CAMERAS}", cfg.safety.display(), cams.len());
-    }
-    let names: Vec<String> = cams.iter().map(|c| c.0.clone()).collect();
-    let rig = match &cfg.pose2d.calibration {
+/// The rig calibration the config names, if any.
+pub fn load_rig(cfg: &ApplianceConfig) -> Result<Option<calibration::rig::Rig>> {
+    Ok(match &cfg.pose2d.calibration {
         Some(p) => Some(
             calibration::RigSource::Pose2Sim(p.clone())
                 .load()
                 .with_context(|| format!("{}: calibration", p.display()))?,
         ),
         None => None,
-    };
-    let stage: Box<dyn Pose2dStage> = match cfg.pose2d.stage.as_str() {
+    })
+}
+
+/// The configured 2D stage for cameras `names`.
+pub fn load_stage(
+    cfg: &ApplianceConfig,
+    rig: Option<&calibration::rig::Rig>,
+    names: &[String],
+) -> Result<Box<dyn Pose2dStage>> {
+    Ok(match cfg.pose2d.stage.as_str() {
         "recorded" => {
             let dir = cfg.pose2d.detections.as_ref().context("pose2d.detections")?;
             tracing::warn!(
                 "2D stage: RECORDED detections from {} replayed onto the live frames (not inference on the images: commissioning and tests only)",
                 dir.display()
             );
-            Box::new(Recorded::load(dir, rig.as_ref().context("pose2d.calibration")?, &names)?)
+            Box::new(Recorded::load(dir, rig.context("pose2d.calibration")?, names)?)
         }
         "blazepose" => {
             let pcfg = crate::pose2d::runtime::Pose2dConfig {
@@ -95,7 +95,21 @@ pub fn run(a: RunArgs) -> Result<()> {
             tracing::warn!("2D stage: absent (no pose model installed): the engine holds STOP (model_missing)");
             Box::new(Absent)
         }
-    };
+    })
+}
+
+/// Runs the daemon.
+pub fn run(a: RunArgs) -> Result<()> {
+    let cfg = ApplianceConfig::load(&a.config)?;
+    let safety = SafetyConfig::load(&cfg.safety).with_context(|| format!("{}: safety config", cfg.safety.display()))?;
+    let cams: Vec<(String, String)> =
+        safety.cameras.camera.iter().map(|c| (c.name.clone(), c.device.clone())).collect();
+    if cams.is_empty() || cams.len() > MAX_CAMERAS {
+        bail!("{}: {} cameras configured, need 1..={MAX_CAMERAS}", cfg.safety.display(), cams.len());
+    }
+    let names: Vec<String> = cams.iter().map(|c| c.0.clone()).collect();
+    let rig = load_rig(&cfg)?;
+    let stage = load_stage(&cfg, rig.as_ref(), &names)?;
     let fusion = match &rig {
         Some(rig) => {
             let mut idx = [0usize; MAX_CAMERAS];
