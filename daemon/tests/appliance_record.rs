@@ -1,147 +1,21 @@
-//! Incident records from the real pipeline: the four bundled demo videos (Pose2Sim balancing
-//! trial, real pixels, every third pixel kept) are fed as the capture threads feed the pipeline
-//! (latest frame + frame event), the recorded 2D detections of the same trial, the particle
-//! filter and the safety engine run as in `hrc-guard run`, the outputs reach RUN; then a camera is
-//! unplugged, the engine goes to STOP, and an incident record must appear on disk holding the
-//! sets from before the STOP with the very frames that were fed. A second test points the
-//! incident folder at an unwritable place: the write fails, is counted, and the decision is the
-//! engine's as before.
+//! Incident records and `hrc-guard record` on real data. The pipeline is fed as the capture
+//! threads feed it (see `appliance_common`), the outputs reach RUN; then a camera is unplugged,
+//! the engine goes to STOP, and an incident record must appear on disk holding the sets from
+//! before the STOP with the very frames that were fed. A second test points the incident folder
+//! at an unwritable place: the write fails, is counted, and the decision is the engine's as
+//! before. A third runs `hrc-guard record --videos` on the demo videos and reads it back.
 
-use std::collections::HashMap;
+mod appliance_common;
+
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::sync::atomic::Ordering::Relaxed;
-use std::sync::mpsc::{SyncSender, sync_channel};
 use std::time::{Duration, Instant};
 
-use calibration::RigSource;
+use appliance_common::{H, NAMES, ROOT, W, rig};
 use hal::can::{Reason, WireState};
 use hal::clock::kernel_monotonic_ns;
-use hal::frame::Frame;
 use hal::video::VideoSource;
-use hrc_guard::appliance::capture::FrameEvent;
-use hrc_guard::appliance::frameset::Member;
-use hrc_guard::appliance::incident::{IncidentRecorder, IncidentSettings};
-use hrc_guard::appliance::pipeline::{Pipeline, Running};
-use hrc_guard::appliance::recording::{CameraInfo, Manifest, RecordingReader};
-use hrc_guard::appliance::shared::Shared;
-use hrc_guard::appliance::stage::Recorded;
-use hrc_guard::fusion::{FusionConfig, ParticleFilter};
-use hrc_guard::safety::{Engine, MAX_CAMERAS, SafetyConfig};
-
-const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
-const NAMES: [&str; 4] = ["cam01", "cam02", "cam03", "cam04"];
-const FPS: u32 = 15;
-const STEP: usize = 3;
-const W: u32 = 1080 / STEP as u32;
-const H: u32 = 1920 / STEP as u32;
-
-/// Every STEP-th pixel of the top-left 1080x1920 of `src`.
-fn shrink(src: &Frame, out: &mut Frame) {
-    for y in 0..H as usize {
-        for x in 0..W as usize {
-            let s = ((y * STEP) * src.width as usize + x * STEP) * 3;
-            let d = (y * W as usize + x) * 3;
-            out.rgb[d..d + 3].copy_from_slice(&src.rgb[s..s + 3]);
-        }
-    }
-}
-
-struct Rig {
-    shared: Arc<Shared>,
-    tx: SyncSender<FrameEvent>,
-    run: Running,
-    videos: Vec<VideoSource>,
-    raw: Vec<Frame>,
-    seq: u64,
-    /// (camera, sequence) -> the pixels fed.
-    fed: HashMap<(usize, u64), Vec<u8>>,
-}
-
-fn rig(incident_dir: PathBuf) -> Rig {
-    let cams: Vec<(String, String)> = NAMES.iter().map(|n| (n.to_string(), format!("{n}.mp4"))).collect();
-    let shared = Arc::new(Shared::new(&cams, W, H));
-    let demo = Path::new(ROOT).join("data/pose2sim-demo");
-    let rig = RigSource::Pose2Sim(demo.join("calibration/Calib_qualisys.toml")).load().unwrap();
-    let names: Vec<String> = NAMES.iter().map(|s| s.to_string()).collect();
-    let stage = Recorded::load(&demo.join("pose-associated"), &rig, &names).unwrap();
-    let mut idx = [0usize; MAX_CAMERAS];
-    for (i, n) in names.iter().enumerate() {
-        idx[i] = rig.index_of_loose(n).unwrap();
-    }
-    let fc = FusionConfig { particles_per_joint: 64, observation_window_ms: 110.0, ..FusionConfig::default() };
-    let pf = ParticleFilter::new(&rig, fc);
-    let safety = SafetyConfig::load(&Path::new(ROOT).join("tests/vm/guest/safety.toml")).unwrap();
-    let infos: Vec<CameraInfo> = cams
-        .iter()
-        .map(|(n, d)| CameraInfo { name: n.clone(), device: d.clone(), width: W, height: H })
-        .collect();
-    let settings = IncidentSettings { dir: incident_dir, seconds: 1.0, frames: true };
-    let incident =
-        IncidentRecorder::start(&settings, Manifest::new("incident", FPS, true, "recorded", infos), Arc::clone(&shared))
-            .unwrap();
-    let (tx, rx) = sync_channel(64);
-    let pipeline = Pipeline {
-        shared: Arc::clone(&shared),
-        rx,
-        stage: Box::new(stage),
-        fusion: Some((pf, idx)),
-        engine: Engine::new(safety),
-        fps: FPS,
-        tolerance_ns: 40_000_000,
-        frozen_after_frames: 5,
-        pose2d_budget_us: 80_000,
-        fusion_budget_us: 200_000,
-        incident: Some(incident),
-    };
-    let videos: Vec<VideoSource> =
-        NAMES.iter().map(|n| VideoSource::open(&demo.join(format!("videos/{n}.mp4"))).unwrap()).collect();
-    let raw = videos.iter().map(VideoSource::new_frame).collect();
-    Rig { shared, tx, run: pipeline.start(), videos, raw, seq: 0, fed: HashMap::new() }
-}
-
-impl Rig {
-    /// One frame period: each connected camera delivers its next video frame, then one pipeline
-    /// cycle runs.
-    fn tick(&mut self, unplugged: Option<usize>) {
-        let t_next = Instant::now() + Duration::from_nanos(1_000_000_000 / u64::from(FPS));
-        for c in 0..NAMES.len() {
-            let cam = &self.shared.cameras[c];
-            if unplugged == Some(c) {
-                cam.connected.store(false, Relaxed);
-                continue;
-            }
-            assert!(self.videos[c].read_into(&mut self.raw[c]).unwrap(), "{}: video too short", NAMES[c]);
-            let mut f = Frame::new(W, H);
-            shrink(&self.raw[c], &mut f);
-            f.timestamp_ns = kernel_monotonic_ns();
-            f.sequence = self.seq;
-            self.fed.insert((c, self.seq), f.rgb.clone());
-            let ts = f.timestamp_ns;
-            *cam.latest.lock().unwrap() = f;
-            cam.last_frame_ns.store(ts, Relaxed);
-            cam.connected.store(true, Relaxed);
-            cam.heartbeat_ns.store(ts, Relaxed);
-            self.tx.send((c, Member { timestamp_ns: ts, slot: self.seq as u32 })).unwrap();
-        }
-        self.seq += 1;
-        assert!(self.run.step());
-        // The outputs follow the engine here (no supervisor fault in this test).
-        self.shared.output.store(&self.shared.decision.load());
-        std::thread::sleep(t_next.saturating_duration_since(Instant::now()));
-    }
-
-    /// Runs until the engine says RUN (at most 60 frames).
-    fn reach_run(&mut self) {
-        for _ in 0..60 {
-            self.tick(None);
-            if self.shared.decision.load().state == WireState::Run {
-                return;
-            }
-        }
-        panic!("no RUN within 60 frames: {:?}", self.shared.decision.load());
-    }
-}
+use hrc_guard::appliance::recording::RecordingReader;
 
 fn wait_for(what: &str, f: impl Fn() -> bool) {
     let t0 = Instant::now();
