@@ -240,3 +240,35 @@ impl ApplianceConfig {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+
+    #[test]
+    fn shipped_and_guest_configs_load_and_their_incident_rings_fit() {
+        let shipped = ApplianceConfig::load(&Path::new(ROOT).join("systemd/appliance.toml")).unwrap();
+        let i = shipped.incident.as_ref().expect("the box keeps incident records");
+        assert_eq!(i.dir, Path::new("/var/lib/hrc-guard/incidents"), "the unit's StateDirectory");
+        let c = &shipped.capture;
+        assert!(i.memory_mib(4, c.width, c.height, c.fps) <= i.max_memory_mib);
+        let guest = ApplianceConfig::load(&Path::new(ROOT).join("tests/vm/guest/appliance.toml")).unwrap();
+        assert!(guest.incident.is_some());
+    }
+
+    #[test]
+    fn a_bad_incident_value_is_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.toml");
+        let text = "safety = \"s.toml\"\n[capture]\nwidth = 320\nheight = 180\nfps = 15\nformat = \"yuyv\"\n\
+                    frame_set_tolerance_ms = 40.0\n[pose2d]\nstage = \"absent\"\n[incident]\ndir = \"inc\"\nseconds = 0.0\n";
+        std::fs::write(&p, text).unwrap();
+        let e = ApplianceConfig::load(&p).unwrap_err().to_string();
+        assert!(e.contains("a.toml") && e.contains("incident.seconds = 0"), "{e}");
+        std::fs::write(&p, text.replace("seconds = 0.0", "seconds = 2.0")).unwrap();
+        let c = ApplianceConfig::load(&p).unwrap();
+        assert_eq!(c.incident.unwrap().dir, dir.path().join("inc"), "relative to the config's folder");
+    }
+}

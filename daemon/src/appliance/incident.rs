@@ -16,7 +16,7 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering::Relaxed;
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 
-use hal::can::{SafetyMessage, WireState};
+use hal::can::{Reason, SafetyMessage, WireState};
 use hal::frame::Frame;
 
 use crate::safety::MAX_CAMERAS;
@@ -226,7 +226,8 @@ impl IncidentRecorder {
     /// Never waits, never allocates.
     pub fn observe(&mut self, msg: &SafetyMessage, now_ns: u64, shared: &Shared) {
         let stop = msg.state == WireState::Stop;
-        if stop && !self.was_stop && !self.active.is_empty() {
+        // A shutdown is not an incident (and the process would end before the write).
+        if stop && !self.was_stop && !self.active.is_empty() && msg.reason != Reason::Shutdown {
             match self.spare_rx.try_recv() {
                 Ok(mut spare) => {
                     std::mem::swap(&mut self.active, &mut spare);

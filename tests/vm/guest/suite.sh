@@ -127,10 +127,25 @@ echo "MEASURE reaction_camera_unplug_gpio_ms $g ms"; echo "MEASURE reaction_came
 check "camera-unplug-gpio-stop-within-400ms $g" within "$g" 0 400
 check "camera-unplug-can-stop-within-400ms $c" within "$c" 0 400
 check "camera-unplug-can-says-camera-fault" sh -c "$D can-monitor vcan0 --duration-s 0.5 --json 2>/dev/null | grep -q '\"last_reason\":\"camera_fault\"'"
+# The STOP left an incident record: the last 2 s of frame sets, frames included.
+i=0; inc=""; while [ $i -lt 40 ]; do inc=$(ls -d /tmp/incidents/incident-*-camera_fault 2>/dev/null | head -1); [ -n "$inc" ] && break; sleep 0.25; i=$((i+1)); done
+isets=$(sed -n 's/.*"sets": \([0-9]*\).*/\1/p' "$inc/manifest.json" 2>/dev/null)
+ibytes=$(cat "$inc"/seg-*.hrcs 2>/dev/null | wc -c)
+echo "MEASURE incident_sets $isets sets"; echo "MEASURE incident_bytes $ibytes bytes"
+check "incident-record-after-unplug $inc $isets sets $ibytes bytes" sh -c "[ -n '$inc' ] && [ '${isets:-0}' -ge 20 ] && [ $ibytes -ge $(( ${isets:-0} * 3 * 320 * 180 * 3 )) ]"
+check "incident-metric-counts-it" sh -c "[ \"\$(wget -qO- http://127.0.0.1:9187/metrics | grep '^hrc_incidents_written_total' | awk '{print \$2}')\" -ge 1 ]"
 reload_vivid || fail "vivid-reload"
 i=0; o=0; while [ $i -lt 40 ]; do o=$(metric 'hrc_camera_opens_total{camera="cam01"}'); [ "$o" = 2 ] && break; sleep 0.25; i=$((i+1)); done
 check "camera-replug-reopened opens=$o" [ "$o" = 2 ]
 i=0; while [ $i -lt 100 ] && [ "$(cat $STOP_V)" != 1 ]; do sleep 0.1; i=$((i+1)); done
 check "camera-replug-back-to-run (auto fault restart)" [ "$(cat $STOP_V)" = 1 ]
 stop_daemon
+
+# 7. hrc-guard record on the four vivid cameras (the daemon stopped: a camera streams to one process).
+rm -rf /tmp/rec
+timeout 30 $D record appliance.toml --out /tmp/rec --duration-s 3 --json > /tmp/rec.json 2>>$LOG
+echo "INFO record $(cat /tmp/rec.json)"
+rsets=$(json_num /tmp/rec.json sets); rbytes=$(cat /tmp/rec/seg-*.hrcs 2>/dev/null | wc -c)
+echo "MEASURE record_sets_in_3s $rsets sets"
+check "record-vivid-3s $rsets sets $rbytes bytes" sh -c "[ '${rsets:-0}' -ge 30 ] && [ $rbytes -ge $(( ${rsets:-0} * 3 * 320 * 180 * 3 )) ] && ! ls /tmp/rec/*.tmp 2>/dev/null"
 echo "INFO daemon log tail:"; tail -5 $LOG | sed 's/^/INFO   /'
