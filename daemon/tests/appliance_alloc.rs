@@ -133,9 +133,12 @@ fn the_incident_ring_and_its_hand_off_allocate_nothing() {
     let infos: Vec<CameraInfo> =
         cams.iter().map(|(n, d)| CameraInfo { name: n.clone(), device: d.clone(), width: 64, height: 48 }).collect();
     let settings = IncidentSettings { dir: tmp.path().join("inc"), seconds: 1.0, frames: true };
-    let mut rec =
-        IncidentRecorder::start(&settings, Manifest::new("incident", FPS, true, "recorded", infos), Arc::clone(&shared))
-            .unwrap();
+    let mut rec = IncidentRecorder::start(
+        &settings,
+        Manifest::new("incident", FPS, true, "recorded", infos),
+        Arc::clone(&shared),
+    )
+    .unwrap();
     let poses: [Pose2D; MAX_CAMERAS] = [EMPTY_POSE2D; MAX_CAMERAS];
     let mut run = stop_message(Reason::None);
     run.state = WireState::Run;

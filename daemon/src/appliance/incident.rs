@@ -8,7 +8,8 @@
 //! `<dir>/incident-<unix s>-<monotonic ms>-<reason>/` (built under a `.tmp-` name, fsynced,
 //! renamed), empties it and gives it back as the spare. A STOP while the spare is still being
 //! written is counted (`hrc_incidents_skipped_total`) and recorded on: nothing is lost from the
-//! active ring. A failed write is logged and counted (`hrc_incident_errors_total`); it never
+//! active ring. The writer runs at nice 19 (background work: it yields to the capture threads
+//! and the pipeline, the output thread is SCHED_FIFO anyway). A failed write is logged and counted (`hrc_incident_errors_total`); it never
 //! touches the safety decision.
 
 use std::path::PathBuf;
@@ -23,7 +24,9 @@ use crate::safety::MAX_CAMERAS;
 use crate::skeleton::{EMPTY_POSE2D, Pose2D};
 
 use super::frameset::{FrameSet, Member};
-use super::recording::{CameraInfo, FrameStamp, IncidentInfo, Manifest, MemberRecord, RecordingWriter, SetHeader, pose_record, unix_now_s};
+use super::recording::{
+    CameraInfo, FrameStamp, IncidentInfo, Manifest, MemberRecord, RecordingWriter, SetHeader, pose_record, unix_now_s,
+};
 use super::shared::Shared;
 
 /// `[incident]` of the appliance config, resolved.
@@ -69,7 +72,11 @@ impl Ring {
                 poses: [EMPTY_POSE2D; MAX_CAMERAS],
                 state: 0,
                 reason: 0,
-                frames: if frames { cameras.iter().map(|c| Frame::new(c.width, c.height)).collect() } else { Vec::new() },
+                frames: if frames {
+                    cameras.iter().map(|c| Frame::new(c.width, c.height)).collect()
+                } else {
+                    Vec::new()
+                },
                 frame_ok: [false; MAX_CAMERAS],
             })
             .collect();
@@ -143,7 +150,10 @@ impl Ring {
                     s.members[c].map(|m| MemberRecord {
                         timestamp_ns: m.timestamp_ns,
                         sequence: u64::from(m.slot),
-                        frame: s.frame_ok[c].then(|| FrameStamp { timestamp_ns: s.frames[c].timestamp_ns, sequence: s.frames[c].sequence }),
+                        frame: s.frame_ok[c].then(|| FrameStamp {
+                            timestamp_ns: s.frames[c].timestamp_ns,
+                            sequence: s.frames[c].sequence,
+                        }),
                         pose: Some(pose_record(&s.poses[c])),
                     })
                 })
@@ -231,12 +241,15 @@ impl IncidentRecorder {
             match self.spare_rx.try_recv() {
                 Ok(mut spare) => {
                     std::mem::swap(&mut self.active, &mut spare);
-                    let full = Full { ring: spare, stop_ns: now_ns, reason: msg.reason.name(), skipped: self.skipped_since };
+                    let full =
+                        Full { ring: spare, stop_ns: now_ns, reason: msg.reason.name(), skipped: self.skipped_since };
                     self.skipped_since = 0;
                     if let Err(e) = self.full_tx.try_send(full) {
                         // The writer is gone (it never should be): keep the ring, count it.
                         let full = match e {
-                            std::sync::mpsc::TrySendError::Full(f) | std::sync::mpsc::TrySendError::Disconnected(f) => f,
+                            std::sync::mpsc::TrySendError::Full(f) | std::sync::mpsc::TrySendError::Disconnected(f) => {
+                                f
+                            }
                         };
                         self.active = full.ring;
                         shared.incident_errors.fetch_add(1, Relaxed);
@@ -260,6 +273,7 @@ fn writer(
     full_rx: Receiver<Full>,
     spare_tx: SyncSender<Box<Ring>>,
 ) {
+    super::realtime::lower_to_background("incidents");
     while let Ok(mut full) = full_rx.recv() {
         let name = format!("incident-{}-{}-{}", unix_now_s(), full.stop_ns / 1_000_000, full.reason);
         match write_incident(&dir, &name, &template, &full) {
@@ -300,7 +314,11 @@ fn write_incident(
     full.ring.write_to(&mut w)?;
     let m = w.finish()?;
     let path = dir.join(name);
-    std::fs::rename(&tmp, &path).map_err(|source| RecordingError::Io { path: path.clone(), what: "rename into place", source })?;
+    std::fs::rename(&tmp, &path).map_err(|source| RecordingError::Io {
+        path: path.clone(),
+        what: "rename into place",
+        source,
+    })?;
     std::fs::File::open(dir).and_then(|d| d.sync_all()).map_err(|source| RecordingError::Io {
         path: dir.to_path_buf(),
         what: "fsync directory",

@@ -16,3 +16,19 @@ pub fn raise(thread: &str, priority: i32) {
         );
     }
 }
+
+/// Lowers the calling thread to nice 19: background work (the incident writer) that yields to
+/// every normal thread but, unlike SCHED_IDLE, is not starved when the box is saturated (a
+/// starved writer would skip every later incident). Lowering one's own priority needs no
+/// privilege; a refusal is logged and the thread runs at normal priority.
+pub fn lower_to_background(thread: &str) {
+    // SAFETY: gettid has no preconditions; setpriority on a thread id changes only that thread on
+    // Linux, and its arguments are plain integers.
+    let rc = unsafe { libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, 19) };
+    if rc != 0 {
+        tracing::warn!(
+            "{thread} thread: nice 19 refused ({}); running at normal priority",
+            std::io::Error::last_os_error()
+        );
+    }
+}

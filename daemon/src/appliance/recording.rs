@@ -330,7 +330,8 @@ impl RecordingWriter {
             let path = self.dir.join(segment_name(self.segments));
             let tmp = tmp_path(&path);
             let f = File::create(&tmp).map_err(io(&tmp, "create"))?;
-            let mut out = BufWriter::with_capacity(1 << 20, f);
+            // Small writes: each system call copies little, so it holds a CPU for a short while only.
+            let mut out = BufWriter::with_capacity(64 << 10, f);
             out.write_all(SEGMENT_MAGIC).map_err(io(&tmp, "write"))?;
             self.bytes += SEGMENT_MAGIC.len() as u64;
             self.segment = Some(OpenSegment { tmp, path, out, sets: 0 });

@@ -19,7 +19,9 @@ use clap::Args;
 use hal::frame::Frame;
 
 use crate::appliance::frameset::{Assembler, FrameSet, Member};
-use crate::appliance::recording::{CameraInfo, FrameStamp, Manifest, MemberRecord, RecordingWriter, SetHeader, pose_record};
+use crate::appliance::recording::{
+    CameraInfo, FrameStamp, Manifest, MemberRecord, RecordingWriter, SetHeader, pose_record,
+};
 use crate::appliance::shared::Shared;
 use crate::appliance::stage::Pose2dStage;
 use crate::appliance::{ApplianceConfig, capture};
@@ -256,7 +258,8 @@ pub fn run(a: RecordArgs) -> Result<()> {
                 })
             })
             .collect();
-        let header = SetHeader { reference_ns: set.reference_ns, skew_ns: set.skew_ns, state: None, reason: None, members };
+        let header =
+            SetHeader { reference_ns: set.reference_ns, skew_ns: set.skew_ns, state: None, reason: None, members };
         let frame_refs: Vec<Option<&[u8]>> = (0..n).map(|c| have[c].then(|| copies[c].rgb.as_slice())).collect();
         if let Err(e) = writer.write_set(&header, &frame_refs) {
             break Err(anyhow::Error::new(e).context(format!("{}: recording", a.out.display())));

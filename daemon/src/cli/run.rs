@@ -11,8 +11,8 @@ use clap::Args;
 
 use crate::appliance::incident::{IncidentRecorder, IncidentSettings};
 use crate::appliance::outputs::Outputs;
-use crate::appliance::recording::{CameraInfo, Manifest};
 use crate::appliance::pipeline::Pipeline;
+use crate::appliance::recording::{CameraInfo, Manifest};
 use crate::appliance::shared::Shared;
 use crate::appliance::stage::{Absent, BlazePose, Pose2dStage, Recorded};
 use crate::appliance::{ApplianceConfig, capture, metrics, notify::Notifier};
@@ -209,7 +209,8 @@ pub fn run(a: RunArgs) -> Result<()> {
                 );
             }
             let settings = IncidentSettings { dir: i.dir.clone(), seconds: i.seconds, frames: i.frames };
-            let manifest = Manifest::new("incident", cfg.capture.fps, i.frames, stage.name(), camera_infos(&cams, &cfg));
+            let manifest =
+                Manifest::new("incident", cfg.capture.fps, i.frames, stage.name(), camera_infos(&cams, &cfg));
             Some(IncidentRecorder::start(&settings, manifest, Arc::clone(&shared))?)
         }
         None => None,

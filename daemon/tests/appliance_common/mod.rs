@@ -69,14 +69,15 @@ pub fn rig(incident_dir: PathBuf) -> Rig {
     let fc = FusionConfig { particles_per_joint: 64, observation_window_ms: 110.0, ..FusionConfig::default() };
     let pf = ParticleFilter::new(&rig, fc);
     let safety = SafetyConfig::load(&Path::new(ROOT).join("tests/vm/guest/safety.toml")).unwrap();
-    let infos: Vec<CameraInfo> = cams
-        .iter()
-        .map(|(n, d)| CameraInfo { name: n.clone(), device: d.clone(), width: W, height: H })
-        .collect();
+    let infos: Vec<CameraInfo> =
+        cams.iter().map(|(n, d)| CameraInfo { name: n.clone(), device: d.clone(), width: W, height: H }).collect();
     let settings = IncidentSettings { dir: incident_dir, seconds: 1.0, frames: true };
-    let incident =
-        IncidentRecorder::start(&settings, Manifest::new("incident", FPS, true, "recorded", infos), Arc::clone(&shared))
-            .unwrap();
+    let incident = IncidentRecorder::start(
+        &settings,
+        Manifest::new("incident", FPS, true, "recorded", infos),
+        Arc::clone(&shared),
+    )
+    .unwrap();
     let (tx, rx) = sync_channel(64);
     let pipeline = Pipeline {
         shared: Arc::clone(&shared),
@@ -144,4 +145,3 @@ impl Rig {
         panic!("no RUN within 60 frames: {:?}", self.shared.decision.load());
     }
 }
-
