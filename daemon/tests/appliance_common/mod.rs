@@ -108,13 +108,13 @@ impl Rig {
     /// As [`Rig::tick`], the pipeline cycle run by `cycle`.
     pub fn tick_with(&mut self, unplugged: Option<usize>, cycle: impl FnOnce(&mut Running)) {
         let t_next = Instant::now() + Duration::from_nanos(1_000_000_000 / u64::from(FPS));
-        for c in 0..NAMES.len() {
+        for (c, name) in NAMES.iter().enumerate() {
             let cam = &self.shared.cameras[c];
             if unplugged == Some(c) {
                 cam.connected.store(false, Relaxed);
                 continue;
             }
-            assert!(self.videos[c].read_into(&mut self.raw[c]).unwrap(), "{}: video too short", NAMES[c]);
+            assert!(self.videos[c].read_into(&mut self.raw[c]).unwrap(), "{name}: video too short");
             let mut f = Frame::new(W, H);
             shrink(&self.raw[c], &mut f);
             f.timestamp_ns = kernel_monotonic_ns();
