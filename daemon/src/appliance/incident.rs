@@ -53,6 +53,15 @@ struct Slot {
     frame_ok: [bool; MAX_CAMERAS],
 }
 
+/// A frame buffer whose pages are all touched now: a fresh zeroed `Vec` is mapped lazily, and its
+/// first fill would page-fault inside the pipeline's cycle. A non-zero fill cannot be optimised
+/// away, and it commits the memory at start-up (a box short of it fails then, not at a STOP).
+fn prefaulted_frame(c: &CameraInfo) -> Frame {
+    let mut f = Frame::new(c.width, c.height);
+    f.rgb.fill(0x80);
+    f
+}
+
 /// A fixed ring of the last sets; every buffer is made by [`Ring::new`].
 #[derive(Debug)]
 pub struct Ring {
@@ -72,11 +81,7 @@ impl Ring {
                 poses: [EMPTY_POSE2D; MAX_CAMERAS],
                 state: 0,
                 reason: 0,
-                frames: if frames {
-                    cameras.iter().map(|c| Frame::new(c.width, c.height)).collect()
-                } else {
-                    Vec::new()
-                },
+                frames: if frames { cameras.iter().map(prefaulted_frame).collect() } else { Vec::new() },
                 frame_ok: [false; MAX_CAMERAS],
             })
             .collect();
