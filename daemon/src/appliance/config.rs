@@ -23,6 +23,9 @@ pub struct ApplianceConfig {
     /// Fusion settings.
     #[serde(default)]
     pub fusion: FusionSection,
+    /// Incident records on every STOP; none if absent.
+    #[serde(default)]
+    pub incident: Option<IncidentSection>,
     /// Prometheus text metrics on this address (localhost only), e.g. "127.0.0.1:9187"; none if absent.
     pub metrics_addr: Option<String>,
 }
@@ -86,6 +89,41 @@ impl Default for FusionSection {
     }
 }
 
+/// `[incident]`: the last seconds of input before every STOP, kept on disk.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IncidentSection {
+    /// Folder of the incident records (relative to this file's folder; created if missing).
+    pub dir: PathBuf,
+    /// Seconds of frame sets kept before each STOP.
+    pub seconds: f64,
+    /// Keep the frames' pixels (RGB24) too; else sets, 2D detections and decisions only.
+    #[serde(default = "default_true")]
+    pub frames: bool,
+    /// The two rings' frame memory may not exceed this, MiB (checked at start-up).
+    #[serde(default = "default_ring_mib")]
+    pub max_memory_mib: f64,
+}
+
+fn default_true() -> bool {
+    true
+}
+
+fn default_ring_mib() -> f64 {
+    256.0
+}
+
+impl IncidentSection {
+    /// Frame memory of both rings for `cameras` cameras, MiB.
+    pub fn memory_mib(&self, cameras: usize, width: u32, height: u32, fps: u32) -> f64 {
+        if !self.frames {
+            return 0.0;
+        }
+        let sets = (self.seconds * f64::from(fps)).ceil();
+        2.0 * sets * cameras as f64 * f64::from(width) * f64::from(height) * 3.0 / (1u64 << 20) as f64
+    }
+}
+
 /// `[supervisor]`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -136,6 +174,9 @@ impl ApplianceConfig {
         resolve(&mut c.safety);
         c.pose2d.detections.as_mut().map(resolve);
         c.pose2d.calibration.as_mut().map(resolve);
+        if let Some(i) = c.incident.as_mut() {
+            resolve(&mut i.dir);
+        }
         c.check().map_err(err)?;
         Ok(c)
     }
@@ -182,6 +223,14 @@ impl ApplianceConfig {
                 return Err(format!("supervisor.{k} = {v}: must be > 0"));
             }
         }
+        if let Some(i) = &self.incident {
+            if !(i.seconds.is_finite() && (0.1..=60.0).contains(&i.seconds)) {
+                return Err(format!("incident.seconds = {}: must be 0.1..=60", i.seconds));
+            }
+            if !(i.max_memory_mib.is_finite() && i.max_memory_mib > 0.0) {
+                return Err(format!("incident.max_memory_mib = {}: must be > 0", i.max_memory_mib));
+            }
+        }
         if let Some(a) = &self.metrics_addr {
             let addr: std::net::SocketAddr = a.parse().map_err(|_| format!("metrics_addr = \"{a}\": not ip:port"))?;
             if !addr.ip().is_loopback() {
@@ -189,5 +238,37 @@ impl ApplianceConfig {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+
+    #[test]
+    fn shipped_and_guest_configs_load_and_their_incident_rings_fit() {
+        let shipped = ApplianceConfig::load(&Path::new(ROOT).join("systemd/appliance.toml")).unwrap();
+        let i = shipped.incident.as_ref().expect("the box keeps incident records");
+        assert_eq!(i.dir, Path::new("/var/lib/hrc-guard/incidents"), "the unit's StateDirectory");
+        let c = &shipped.capture;
+        assert!(i.memory_mib(4, c.width, c.height, c.fps) <= i.max_memory_mib);
+        let guest = ApplianceConfig::load(&Path::new(ROOT).join("tests/vm/guest/appliance.toml")).unwrap();
+        assert!(guest.incident.is_some());
+    }
+
+    #[test]
+    fn a_bad_incident_value_is_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.toml");
+        let text = "safety = \"s.toml\"\n[capture]\nwidth = 320\nheight = 180\nfps = 15\nformat = \"yuyv\"\n\
+                    frame_set_tolerance_ms = 40.0\n[pose2d]\nstage = \"absent\"\n[incident]\ndir = \"inc\"\nseconds = 0.0\n";
+        std::fs::write(&p, text).unwrap();
+        let e = ApplianceConfig::load(&p).unwrap_err().to_string();
+        assert!(e.contains("a.toml") && e.contains("incident.seconds = 0"), "{e}");
+        std::fs::write(&p, text.replace("seconds = 0.0", "seconds = 2.0")).unwrap();
+        let c = ApplianceConfig::load(&p).unwrap();
+        assert_eq!(c.incident.unwrap().dir, dir.path().join("inc"), "relative to the config's folder");
     }
 }

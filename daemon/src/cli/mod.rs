@@ -11,6 +11,7 @@ pub mod detect;
 pub mod detect_multi;
 mod eval;
 mod measure;
+mod record;
 mod run;
 
 use clap::{Parser, Subcommand};
@@ -47,6 +48,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// Receive and validate the CAN safety stream (CRC, inverted copy, counter, timeout).
     CanMonitor(can_monitor::CanMonitorArgs),
+    /// Write synchronized frame sets (frames and 2D detections) to disk for replay and training.
+    Record(record::RecordArgs),
     /// Inject a fault and time the outputs' way to STOP (virtual-hardware tests, commissioning).
     MeasureReaction(measure::MeasureArgs),
     /// Train the activity model from labelled recordings (placed in the virtual lab, fused).
@@ -78,6 +81,7 @@ pub fn main() -> std::process::ExitCode {
         Command::Run(a) => run::run(a),
         Command::CanMonitor(a) => can_monitor::run(a),
         Command::MeasureReaction(a) => measure::run(a),
+        Command::Record(a) => record::run(a),
         #[cfg(feature = "train")]
         Command::Train(a) => activity::run_train(a),
     };

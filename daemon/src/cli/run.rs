@@ -9,8 +9,10 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 
+use crate::appliance::incident::{IncidentRecorder, IncidentSettings};
 use crate::appliance::outputs::Outputs;
 use crate::appliance::pipeline::Pipeline;
+use crate::appliance::recording::{CameraInfo, Manifest};
 use crate::appliance::shared::Shared;
 use crate::appliance::stage::{Absent, BlazePose, Pose2dStage, Recorded};
 use crate::appliance::{ApplianceConfig, capture, metrics, notify::Notifier};
@@ -42,32 +44,44 @@ fn install_signal_handlers() {
     }
 }
 
-/// Runs the daemon.
-pub fn run(a: RunArgs) -> Result<()> {
-    let cfg = ApplianceConfig::load(&a.config)?;
-    let safety = SafetyConfig::load(&cfg.safety).with_context(|| format!("{}: safety config", cfg.safety.display()))?;
-    let cams: Vec<(String, String)> =
-        safety.cameras.camera.iter().map(|c| (c.name.clone(), c.device.clone())).collect();
-    if cams.is_empty() || cams.len() > MAX_CAMERAS {
-        bail!("{}: {} cameras configured, need 1..={MAX_CAMERAS}", cfg.safety.display(), cams.len());
-    }
-    let names: Vec<String> = cams.iter().map(|c| c.0.clone()).collect();
-    let rig = match &cfg.pose2d.calibration {
+/// The recording's camera list for the configured cameras `(name, device)`.
+pub fn camera_infos(cams: &[(String, String)], cfg: &ApplianceConfig) -> Vec<CameraInfo> {
+    cams.iter()
+        .map(|(name, device)| CameraInfo {
+            name: name.clone(),
+            device: device.clone(),
+            width: cfg.capture.width,
+            height: cfg.capture.height,
+        })
+        .collect()
+}
+
+/// The rig calibration the config names, if any.
+pub fn load_rig(cfg: &ApplianceConfig) -> Result<Option<calibration::rig::Rig>> {
+    Ok(match &cfg.pose2d.calibration {
         Some(p) => Some(
             calibration::RigSource::Pose2Sim(p.clone())
                 .load()
                 .with_context(|| format!("{}: calibration", p.display()))?,
         ),
         None => None,
-    };
-    let stage: Box<dyn Pose2dStage> = match cfg.pose2d.stage.as_str() {
+    })
+}
+
+/// The configured 2D stage for cameras `names`.
+pub fn load_stage(
+    cfg: &ApplianceConfig,
+    rig: Option<&calibration::rig::Rig>,
+    names: &[String],
+) -> Result<Box<dyn Pose2dStage>> {
+    Ok(match cfg.pose2d.stage.as_str() {
         "recorded" => {
             let dir = cfg.pose2d.detections.as_ref().context("pose2d.detections")?;
             tracing::warn!(
                 "2D stage: RECORDED detections from {} replayed onto the live frames (not inference on the images: commissioning and tests only)",
                 dir.display()
             );
-            Box::new(Recorded::load(dir, rig.as_ref().context("pose2d.calibration")?, &names)?)
+            Box::new(Recorded::load(dir, rig.context("pose2d.calibration")?, names)?)
         }
         "blazepose" => {
             let pcfg = crate::pose2d::runtime::Pose2dConfig {
@@ -81,7 +95,21 @@ pub fn run(a: RunArgs) -> Result<()> {
             tracing::warn!("2D stage: absent (no pose model installed): the engine holds STOP (model_missing)");
             Box::new(Absent)
         }
-    };
+    })
+}
+
+/// Runs the daemon.
+pub fn run(a: RunArgs) -> Result<()> {
+    let cfg = ApplianceConfig::load(&a.config)?;
+    let safety = SafetyConfig::load(&cfg.safety).with_context(|| format!("{}: safety config", cfg.safety.display()))?;
+    let cams: Vec<(String, String)> =
+        safety.cameras.camera.iter().map(|c| (c.name.clone(), c.device.clone())).collect();
+    if cams.is_empty() || cams.len() > MAX_CAMERAS {
+        bail!("{}: {} cameras configured, need 1..={MAX_CAMERAS}", cfg.safety.display(), cams.len());
+    }
+    let names: Vec<String> = cams.iter().map(|c| c.0.clone()).collect();
+    let rig = load_rig(&cfg)?;
+    let stage = load_stage(&cfg, rig.as_ref(), &names)?;
     let fusion = match &rig {
         Some(rig) => {
             let mut idx = [0usize; MAX_CAMERAS];
@@ -164,6 +192,29 @@ pub fn run(a: RunArgs) -> Result<()> {
         std::thread::Builder::new().name(format!("capture-{name}")).spawn(move || capture::run(i, cc, shared, tx))?;
     }
     drop(tx);
+    let incident = match &cfg.incident {
+        Some(i) => {
+            let mib = i.memory_mib(cams.len(), cfg.capture.width, cfg.capture.height, cfg.capture.fps);
+            if mib > i.max_memory_mib {
+                bail!(
+                    "{}: incident: {} s of {}x{} frames at {} fps from {} cameras need {mib:.0} MiB (two rings), over \
+                     incident.max_memory_mib = {}; shorten incident.seconds or set incident.frames = false",
+                    a.config.display(),
+                    i.seconds,
+                    cfg.capture.width,
+                    cfg.capture.height,
+                    cfg.capture.fps,
+                    cams.len(),
+                    i.max_memory_mib
+                );
+            }
+            let settings = IncidentSettings { dir: i.dir.clone(), seconds: i.seconds, frames: i.frames };
+            let manifest =
+                Manifest::new("incident", cfg.capture.fps, i.frames, stage.name(), camera_infos(&cams, &cfg));
+            Some(IncidentRecorder::start(&settings, manifest, Arc::clone(&shared))?)
+        }
+        None => None,
+    };
     let pipeline = Pipeline {
         shared: Arc::clone(&shared),
         rx,
@@ -175,6 +226,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         frozen_after_frames: cfg.capture.frozen_after_frames,
         pose2d_budget_us: (cfg.supervisor.pose2d_budget_ms * 1e3) as u64,
         fusion_budget_us: (cfg.supervisor.fusion_budget_ms * 1e3) as u64,
+        incident,
     };
     std::thread::Builder::new().name("pipeline".into()).spawn(move || pipeline.run())?;
     if let Some(addr) = &cfg.metrics_addr {
