@@ -2,46 +2,12 @@
 //! classifier take 300 fused poses (window filling, classification every frame, missing joints)
 //! once it is built from the shipped model.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
+mod counting_alloc;
+
+use counting_alloc::counted;
 
 use hrc_guard::activity::{ActivityClassifier, ModelFile};
 use hrc_guard::skeleton::{Joint3D, Pose3D};
-
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-thread_local! {
-    // const-initialised: reading it never allocates, so the allocator may consult it.
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-// SAFETY: every call is forwarded unchanged to the system allocator; the wrapper only counts,
-// through an atomic and a const thread-local that never allocate.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.with(Cell::get) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: the caller's contract for `alloc` is passed on as is.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` came from `System.alloc` with this layout (see `alloc`).
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.with(Cell::get) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: as for `alloc` and `dealloc`.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
 
 const MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/models/activity-v1.postcard");
 
@@ -67,18 +33,14 @@ fn classifying_allocates_nothing_after_start_up() {
     let mut c = ActivityClassifier::new(&model, 30.0, 1);
     let poses: Vec<Pose3D> = (0..300).collect::<Vec<_>>().into_iter().map(pose).collect();
     let mut answers = 0;
-    let ((), n) = {
-        ALLOCATIONS.store(0, Ordering::Relaxed);
-        COUNTING.with(|c| c.set(true));
+    let ((), n) = counted(|| {
         for p in &poses {
             if c.push(p).is_some() {
                 answers += 1;
             }
         }
         let _ = c.estimate();
-        COUNTING.with(|c| c.set(false));
-        ((), ALLOCATIONS.load(Ordering::Relaxed))
-    };
+    });
     assert_eq!(answers, 201, "every frame once the window is full");
     assert_eq!(n, 0, "{n} allocations in the activity hot path");
 }

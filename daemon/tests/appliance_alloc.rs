@@ -7,13 +7,13 @@
 //! text (they allocate, by design: they are rare) and are not counted.
 
 mod appliance_common;
+mod counting_alloc;
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::sync::Arc;
 use std::sync::atomic::Ordering::Relaxed;
 
 use appliance_common::{FPS, NAMES, rig};
+use counting_alloc::counted;
 use hal::can::{Reason, WireState, codec};
 use hal::clock::kernel_monotonic_ns;
 use hrc_guard::appliance::frameset::{FrameSet, Member};
@@ -22,49 +22,6 @@ use hrc_guard::appliance::recording::{CameraInfo, Manifest};
 use hrc_guard::appliance::shared::{Shared, stop_message};
 use hrc_guard::safety::MAX_CAMERAS;
 use hrc_guard::skeleton::{EMPTY_POSE2D, Pose2D};
-
-struct Counting;
-
-thread_local! {
-    // const-initialised: reading it never allocates, so the allocator may consult it.
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-    // Per thread: the incident writer and other tests' threads are not counted.
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
-}
-
-// SAFETY: every call is forwarded unchanged to the system allocator; the wrapper only counts,
-// through const thread-locals that never allocate.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.with(Cell::get) {
-            ALLOCATIONS.with(|n| n.set(n.get() + 1));
-        }
-        // SAFETY: the caller's contract for `alloc` is passed on as is.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: `ptr` came from `System.alloc` with this layout (see `alloc`).
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.with(Cell::get) {
-            ALLOCATIONS.with(|n| n.set(n.get() + 1));
-        }
-        // SAFETY: as for `alloc` and `dealloc`.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
-fn counted<T>(f: impl FnOnce() -> T) -> (T, usize) {
-    ALLOCATIONS.with(|n| n.set(0));
-    COUNTING.with(|c| c.set(true));
-    let out = f();
-    COUNTING.with(|c| c.set(false));
-    (out, ALLOCATIONS.with(Cell::get))
-}
 
 #[test]
 fn the_counter_sees_an_allocation() {
