@@ -128,22 +128,7 @@ pub fn run(a: RecordArgs) -> Result<()> {
         None => {
             let infos = super::run::camera_infos(&cams, &cfg);
             let shared = Arc::new(Shared::new(&cams, cfg.capture.width, cfg.capture.height));
-            let format = hal::v4l2::PixelFormat::from_name(&cfg.capture.format).context("capture.format")?;
-            let (tx, rx) = std::sync::mpsc::sync_channel(64);
-            for (i, (name, device)) in cams.iter().enumerate() {
-                let cc = hal::v4l2::CameraConfig {
-                    path: device.into(),
-                    width: cfg.capture.width,
-                    height: cfg.capture.height,
-                    fps: cfg.capture.fps,
-                    format,
-                    timeout_ms: (safety.faults.camera_stale_ms as u32).max(50),
-                };
-                let (shared, tx) = (Arc::clone(&shared), tx.clone());
-                std::thread::Builder::new()
-                    .name(format!("capture-{name}"))
-                    .spawn(move || capture::run(i, cc, shared, tx))?;
-            }
+            let rx = super::run::spawn_capture(&cams, &cfg, &safety, &shared)?;
             (infos, cfg.capture.fps, shared, Source::Live(rx))
         }
     };

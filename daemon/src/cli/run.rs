@@ -56,6 +56,32 @@ pub fn camera_infos(cams: &[(String, String)], cfg: &ApplianceConfig) -> Vec<Cam
         .collect()
 }
 
+/// Starts one capture thread per configured camera (opened by its stable path, at the configured
+/// size, rate and format; a camera silent for `camera_stale_ms` times out); their frame events
+/// arrive on the returned channel, which closes when every capture thread is gone.
+pub fn spawn_capture(
+    cams: &[(String, String)],
+    cfg: &ApplianceConfig,
+    safety: &SafetyConfig,
+    shared: &Arc<Shared>,
+) -> Result<std::sync::mpsc::Receiver<capture::FrameEvent>> {
+    let format = hal::v4l2::PixelFormat::from_name(&cfg.capture.format).context("capture.format")?;
+    let (tx, rx) = std::sync::mpsc::sync_channel(64);
+    for (i, (name, device)) in cams.iter().enumerate() {
+        let cc = hal::v4l2::CameraConfig {
+            path: device.into(),
+            width: cfg.capture.width,
+            height: cfg.capture.height,
+            fps: cfg.capture.fps,
+            format,
+            timeout_ms: (safety.faults.camera_stale_ms as u32).max(50),
+        };
+        let (shared, tx) = (Arc::clone(shared), tx.clone());
+        std::thread::Builder::new().name(format!("capture-{name}")).spawn(move || capture::run(i, cc, shared, tx))?;
+    }
+    Ok(rx)
+}
+
 /// The rig calibration the config names, if any.
 pub fn load_rig(cfg: &ApplianceConfig) -> Result<Option<calibration::rig::Rig>> {
     Ok(match &cfg.pose2d.calibration {
@@ -177,21 +203,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         let shared = Arc::clone(&shared);
         std::thread::Builder::new().name("outputs".into()).spawn(move || outputs.run(shared, notifier))?
     };
-    let format = hal::v4l2::PixelFormat::from_name(&cfg.capture.format).context("capture.format")?;
-    let (tx, rx) = std::sync::mpsc::sync_channel(64);
-    for (i, (name, device)) in cams.iter().enumerate() {
-        let cc = hal::v4l2::CameraConfig {
-            path: device.into(),
-            width: cfg.capture.width,
-            height: cfg.capture.height,
-            fps: cfg.capture.fps,
-            format,
-            timeout_ms: (safety.faults.camera_stale_ms as u32).max(50),
-        };
-        let (shared, tx) = (Arc::clone(&shared), tx.clone());
-        std::thread::Builder::new().name(format!("capture-{name}")).spawn(move || capture::run(i, cc, shared, tx))?;
-    }
-    drop(tx);
+    let rx = spawn_capture(&cams, &cfg, &safety, &shared)?;
     let incident = match &cfg.incident {
         Some(i) => {
             let mib = i.memory_mib(cams.len(), cfg.capture.width, cfg.capture.height, cfg.capture.fps);
