@@ -1,8 +1,11 @@
 //! Video files as a frame source, decoded by the system `ffmpeg` (H.264, VP9 and whatever else the
 //! installed build reads): `ffprobe` reads the stream's size and rate, then one `ffmpeg` child writes
-//! raw RGB24 frames on a pipe, read straight into the caller's [`Frame`] buffer (no allocation per
-//! frame). A corrupt or truncated file ends in an error that names the file and quotes ffmpeg, never
-//! in a silently short recording.
+//! raw RGB24 frames on a pipe. A reader thread reads one frame ahead into a spare buffer, so ffmpeg
+//! decodes the next frame while the caller works on this one (a pipe holds 64 KB, a 1080p frame is
+//! 6 MB: without it decoding and the caller's work would take turns); the spare and the caller's
+//! [`Frame`] buffer are swapped, not copied, and nothing is allocated per frame. A corrupt or
+//! truncated file ends in an error that names the file and quotes ffmpeg, never in a silently short
+//! recording.
 //!
 //! Used by pose2d (`detect --video`, `demo`) and reusable for calibration from a video
 //! ([`VideoOptions::sample_every_s`] keeps one frame every N seconds).
@@ -10,6 +13,7 @@
 use std::io::{ErrorKind, Read};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStderr, ChildStdout, Command, Stdio};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
 use crate::frame::Frame;
@@ -101,7 +105,7 @@ pub struct VideoSource {
     path: PathBuf,
     info: VideoInfo,
     child: Child,
-    stdout: ChildStdout,
+    ahead: ReadAhead,
     stderr: Option<JoinHandle<String>>,
     frames_read: u64,
     frame_period_ns: u64,
@@ -186,12 +190,21 @@ impl VideoSource {
             .map_err(|e| spawn_error(path, "ffmpeg", e))?;
         let stdout = child.stdout.take().expect("stdout was piped");
         let stderr = child.stderr.take().expect("stderr was piped");
+        let frame_bytes = info.width as usize * info.height as usize * 3;
+        let ahead = match ReadAhead::spawn(stdout, frame_bytes) {
+            Ok(a) => a,
+            Err(source) => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Err(VideoError::Io { path: path.to_owned(), what: "starting the frame reader thread", source });
+            }
+        };
         Ok(VideoSource {
             path: path.to_owned(),
             frame_period_ns: (1e9 / info.fps).round() as u64,
             info,
             child,
-            stdout,
+            ahead,
             stderr: Some(spawn_stderr_reader(stderr)),
             frames_read: 0,
             done: false,
@@ -225,17 +238,20 @@ impl VideoSource {
         if self.done {
             return Ok(false);
         }
-        let mut filled = 0;
-        while filled < frame.rgb.len() {
-            match self.stdout.read(&mut frame.rgb[filled..]) {
-                Ok(0) => break,
-                Ok(n) => filled += n,
-                Err(e) if e.kind() == ErrorKind::Interrupted => {}
-                Err(source) => {
-                    return Err(VideoError::Io { path: self.path.clone(), what: "reading ffmpeg's output", source });
-                }
+        let filled = match self.ahead.full.recv() {
+            Ok(Chunk::Frame(mut buf)) => {
+                std::mem::swap(&mut frame.rgb, &mut buf);
+                // The caller's old buffer becomes the reader's next spare.
+                let _ = self.ahead.spare.send(buf);
+                frame.rgb.len()
             }
-        }
+            Ok(Chunk::End { filled }) => filled,
+            Ok(Chunk::Failed(source)) => {
+                self.done = true;
+                return Err(VideoError::Io { path: self.path.clone(), what: "reading ffmpeg's output", source });
+            }
+            Err(_) => 0,
+        };
         if filled == frame.rgb.len() {
             frame.timestamp_ns = self.frames_read * self.frame_period_ns;
             frame.sequence = self.frames_read;
@@ -273,6 +289,54 @@ impl VideoSource {
     /// Frames decoded so far.
     pub fn frames_read(&self) -> u64 {
         self.frames_read
+    }
+}
+
+/// What the reader thread hands over: a whole frame, the end of the stream (with the bytes of a
+/// last, partial frame), or a read error.
+enum Chunk {
+    Frame(Vec<u8>),
+    End { filled: usize },
+    Failed(std::io::Error),
+}
+
+/// The reader thread's two channels: full frames in, spare buffers out (one spare: one frame
+/// ahead).
+struct ReadAhead {
+    full: Receiver<Chunk>,
+    spare: SyncSender<Vec<u8>>,
+}
+
+impl ReadAhead {
+    fn spawn(mut stdout: ChildStdout, frame_bytes: usize) -> std::io::Result<ReadAhead> {
+        let (full_tx, full) = sync_channel::<Chunk>(1);
+        let (spare, spare_rx) = sync_channel::<Vec<u8>>(1);
+        spare.send(vec![0u8; frame_bytes]).expect("the receiver is alive");
+        std::thread::Builder::new().name("video-read-ahead".into()).spawn(move || {
+            // Ends when the source is dropped (no spare comes back) or the stream ends.
+            while let Ok(mut buf) = spare_rx.recv() {
+                let mut filled = 0;
+                while filled < buf.len() {
+                    match stdout.read(&mut buf[filled..]) {
+                        Ok(0) => break,
+                        Ok(n) => filled += n,
+                        Err(e) if e.kind() == ErrorKind::Interrupted => {}
+                        Err(e) => {
+                            let _ = full_tx.send(Chunk::Failed(e));
+                            return;
+                        }
+                    }
+                }
+                if filled < buf.len() {
+                    let _ = full_tx.send(Chunk::End { filled });
+                    return;
+                }
+                if full_tx.send(Chunk::Frame(buf)).is_err() {
+                    return;
+                }
+            }
+        })?;
+        Ok(ReadAhead { full, spare })
     }
 }
 
