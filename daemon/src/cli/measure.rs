@@ -23,10 +23,12 @@ pub struct MeasureArgs {
     /// A file holding the STOP line's value ("0"/"1").
     #[arg(long)]
     pub gpio_value: Option<PathBuf>,
-    /// The STOP line is a dynamic (square-wave) output: STOP = low for longer than --hold-ms.
+    /// The STOP line is a dynamic (square-wave) output, as an external watchdog relay sees it:
+    /// STOP = no edge for longer than --hold-ms, at either level (a hung process freezes the
+    /// line wherever it was; a dead one lets it fall).
     #[arg(long)]
     pub dynamic: bool,
-    /// For --dynamic: how long the line must stay low to count as stopped, ms.
+    /// For --dynamic: how long the line must stay unchanged to count as stopped, ms.
     #[arg(long, default_value_t = 250.0)]
     pub hold_ms: f64,
     /// CAN interface carrying the safety stream.
@@ -59,6 +61,32 @@ pub struct Reaction {
     pub can_how: Option<String>,
 }
 
+/// A square wave watched as a watchdog relay watches it: stopped once no edge came for the hold
+/// time, whatever the level.
+#[derive(Debug, Clone, Copy)]
+struct WaveWatch {
+    hold_ns: u64,
+    last: Option<bool>,
+    last_edge_ns: u64,
+}
+
+impl WaveWatch {
+    fn new(hold_ms: f64, now_ns: u64) -> Self {
+        WaveWatch { hold_ns: (hold_ms * 1e6) as u64, last: None, last_edge_ns: now_ns }
+    }
+
+    /// One sample; `Some(t)` once the wave has stopped, `t` being its last edge.
+    fn sample(&mut self, value: bool, now_ns: u64) -> Option<u64> {
+        if self.last != Some(value) {
+            if self.last.is_some() {
+                self.last_edge_ns = now_ns;
+            }
+            self.last = Some(value);
+        }
+        (now_ns.saturating_sub(self.last_edge_ns) >= self.hold_ns).then_some(self.last_edge_ns)
+    }
+}
+
 fn read_value(p: &PathBuf) -> Result<bool> {
     let s = std::fs::read_to_string(p).with_context(|| format!("{}", p.display()))?;
     Ok(s.trim() == "1")
@@ -75,15 +103,16 @@ pub fn run(a: MeasureArgs) -> Result<()> {
     // Wait for "may run" on everything watched.
     let t_wait = kernel_monotonic_ns();
     let (mut gpio_run, mut can_run) = (a.gpio_value.is_none(), listener.is_none());
-    let mut last_high_ns = 0u64;
+    let mut wave = WaveWatch::new(a.hold_ms, t_wait);
     while !(gpio_run && can_run) {
         let now = kernel_monotonic_ns();
         if ms(now - t_wait) > a.ready_timeout_s * 1000.0 {
             bail!("the outputs never showed RUN within {} s (gpio {gpio_run}, can {can_run})", a.ready_timeout_s);
         }
         if let Some(p) = &a.gpio_value {
-            if read_value(p)? {
-                last_high_ns = now;
+            let high = read_value(p)?;
+            wave.sample(high, now);
+            if high {
                 gpio_run = true;
             } else if !a.dynamic {
                 gpio_run = false;
@@ -104,6 +133,7 @@ pub fn run(a: MeasureArgs) -> Result<()> {
         std::process::Command::new("sh").arg("-c").arg(&a.fault).spawn().context("running the fault command")?;
     let (mut gpio_ms, mut can_ms, mut can_how) = (None, None, None);
     let mut low_since: Option<u64> = None;
+    // The wave's edges keep being followed across the fault: a stop is timed from its last edge.
     loop {
         let now = kernel_monotonic_ns();
         if ms(now - t0) > a.timeout_ms {
@@ -111,17 +141,16 @@ pub fn run(a: MeasureArgs) -> Result<()> {
         }
         if let (Some(p), None) = (&a.gpio_value, gpio_ms) {
             let high = read_value(p)?;
-            if high {
-                last_high_ns = now;
+            if a.dynamic {
+                if let Some(last_edge) = wave.sample(high, now) {
+                    // The wave stopped: STOP from its last edge (the relay's own hold time comes on top).
+                    gpio_ms = Some(ms(last_edge.max(t0) - t0));
+                }
+            } else if high {
                 low_since = None;
             } else {
                 let since = *low_since.get_or_insert(now);
-                if !a.dynamic {
-                    gpio_ms = Some(ms(since.saturating_sub(t0)));
-                } else if ms(now - since) >= a.hold_ms {
-                    // The wave stopped: STOP from the moment it was last seen high.
-                    gpio_ms = Some(ms(last_high_ns.max(t0) - t0));
-                }
+                gpio_ms = Some(ms(since.saturating_sub(t0)));
             }
         }
         if let (Some(l), None) = (&listener, can_ms) {
@@ -154,4 +183,40 @@ pub fn run(a: MeasureArgs) -> Result<()> {
         eprintln!("{r:?}");
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::WaveWatch;
+
+    const MS: u64 = 1_000_000;
+
+    /// Samples a 10 Hz wave every ms up to `until_ms`, frozen at `freeze` from `stop_ms` on.
+    fn watch(stop_ms: u64, freeze: Option<bool>, until_ms: u64) -> Option<u64> {
+        let mut w = WaveWatch::new(250.0, 0);
+        for t in 0..until_ms {
+            let running = (t / 50) % 2 == 0;
+            let v = if t >= stop_ms { freeze.unwrap_or(running) } else { running };
+            if let Some(edge) = w.sample(v, t * MS) {
+                return Some(edge / MS);
+            }
+        }
+        None
+    }
+
+    #[test]
+    fn a_running_wave_is_not_stopped() {
+        assert_eq!(watch(u64::MAX, None, 2000), None);
+    }
+
+    #[test]
+    fn a_wave_frozen_high_is_stopped_from_its_last_edge() {
+        // A hung process: the line stays where it was (high, the run level).
+        assert_eq!(watch(1010, Some(true), 2000), Some(1000));
+    }
+
+    #[test]
+    fn a_wave_frozen_low_is_stopped_from_its_last_edge() {
+        assert_eq!(watch(1060, Some(false), 2000), Some(1050));
+    }
 }
