@@ -18,14 +18,14 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use hal::frame::Frame;
 
+use crate::appliance::capture;
 use crate::appliance::frameset::{Assembler, FrameSet, Member};
 use crate::appliance::recording::{
     CameraInfo, FrameStamp, Manifest, MemberRecord, RecordingWriter, SetHeader, pose_record,
 };
 use crate::appliance::shared::Shared;
 use crate::appliance::stage::Pose2dStage;
-use crate::appliance::{ApplianceConfig, capture};
-use crate::safety::{MAX_CAMERAS, SafetyConfig};
+use crate::safety::MAX_CAMERAS;
 use crate::skeleton::{EMPTY_POSE2D, Pose2D};
 
 /// Options of `record`.
@@ -83,13 +83,7 @@ fn find_video(dir: &Path, name: &str) -> Result<PathBuf> {
 
 /// Runs `record`.
 pub fn run(a: RecordArgs) -> Result<()> {
-    let cfg = ApplianceConfig::load(&a.config)?;
-    let safety = SafetyConfig::load(&cfg.safety).with_context(|| format!("{}: safety config", cfg.safety.display()))?;
-    let cams: Vec<(String, String)> =
-        safety.cameras.camera.iter().map(|c| (c.name.clone(), c.device.clone())).collect();
-    if cams.is_empty() || cams.len() > MAX_CAMERAS {
-        bail!("{}: {} cameras configured, need 1..={MAX_CAMERAS}", cfg.safety.display(), cams.len());
-    }
+    let (cfg, safety, cams) = super::run::load_configs(&a.config)?;
     if let Some(d) = a.duration_s
         && !(d.is_finite() && d > 0.0)
     {

@@ -56,6 +56,22 @@ pub fn camera_infos(cams: &[(String, String)], cfg: &ApplianceConfig) -> Vec<Cam
         .collect()
 }
 
+/// The appliance config, the safety config it names, and that config's cameras.
+type Configs = (ApplianceConfig, SafetyConfig, Vec<(String, String)>);
+
+/// The appliance config at `path`, the safety config it names, and that config's cameras
+/// (name, device path): 1 to [`MAX_CAMERAS`] of them.
+pub fn load_configs(path: &std::path::Path) -> Result<Configs> {
+    let cfg = ApplianceConfig::load(path)?;
+    let safety = SafetyConfig::load(&cfg.safety).with_context(|| format!("{}: safety config", cfg.safety.display()))?;
+    let cams: Vec<(String, String)> =
+        safety.cameras.camera.iter().map(|c| (c.name.clone(), c.device.clone())).collect();
+    if cams.is_empty() || cams.len() > MAX_CAMERAS {
+        bail!("{}: {} cameras configured, need 1..={MAX_CAMERAS}", cfg.safety.display(), cams.len());
+    }
+    Ok((cfg, safety, cams))
+}
+
 /// Starts one capture thread per configured camera (opened by its stable path, at the configured
 /// size, rate and format; a camera silent for `camera_stale_ms` times out); their frame events
 /// arrive on the returned channel, which closes when every capture thread is gone.
@@ -126,13 +142,7 @@ pub fn load_stage(
 
 /// Runs the daemon.
 pub fn run(a: RunArgs) -> Result<()> {
-    let cfg = ApplianceConfig::load(&a.config)?;
-    let safety = SafetyConfig::load(&cfg.safety).with_context(|| format!("{}: safety config", cfg.safety.display()))?;
-    let cams: Vec<(String, String)> =
-        safety.cameras.camera.iter().map(|c| (c.name.clone(), c.device.clone())).collect();
-    if cams.is_empty() || cams.len() > MAX_CAMERAS {
-        bail!("{}: {} cameras configured, need 1..={MAX_CAMERAS}", cfg.safety.display(), cams.len());
-    }
+    let (cfg, safety, cams) = load_configs(&a.config)?;
     let names: Vec<String> = cams.iter().map(|c| c.0.clone()).collect();
     let rig = load_rig(&cfg)?;
     let stage = load_stage(&cfg, rig.as_ref(), &names)?;
