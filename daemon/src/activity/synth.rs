@@ -86,6 +86,14 @@ fn ik(root: V, end: V, l1: f64, l2: f64, hint: V) -> V {
     add(add(root, mul(u, a)), mul(perp, h))
 }
 
+/// `wrist` moved towards `shoulder` until it lies within 97 % of the arm's length `arm_m` (an arm
+/// never quite straight, so the elbow's IK keeps a bend).
+fn within_reach(shoulder: V, wrist: V, arm_m: f64) -> V {
+    let reach = sub(wrist, shoulder);
+    let r = norm(reach);
+    if r > 0.97 * arm_m { add(shoulder, mul(reach, 0.97 * arm_m / r)) } else { wrist }
+}
+
 /// Rotates `p` about the horizontal axis through `pivot` along `axis` (unit, horizontal) by `angle`.
 fn lean(p: V, pivot: V, axis: V, angle: f64) -> V {
     let v = sub(p, pivot);
@@ -194,14 +202,7 @@ pub fn measuring(src: &MotionClip, rng: &mut Rng) -> MotionClip {
             for (sh, el, wr, side) in [(1usize, 3usize, 5usize, 1.0f64), (2, 4, 6, -1.0)] {
                 let Some(shoulder) = out[sh] else { continue };
                 let wrist = add(centre, mul(left, side * spread * 0.5));
-                // Keep the hand within reach.
-                let reach = sub(wrist, shoulder);
-                let r = norm(reach);
-                let wrist = if r > 0.97 * (upper + fore) {
-                    add(shoulder, mul(reach, 0.97 * (upper + fore) / r))
-                } else {
-                    wrist
-                };
+                let wrist = within_reach(shoulder, wrist, upper + fore);
                 let elbow = ik(shoulder, wrist, upper, fore, add([0.0, 0.0, -1.0], mul(left, side * 0.5)));
                 out[el] = Some(elbow);
                 out[wr] = Some(wrist);
@@ -269,13 +270,7 @@ pub fn climbing_ladder(src: &MotionClip, rng: &mut Rng) -> MotionClip {
                 let up = 0.15 + 0.3 * (0.5 + 0.5 * reach_up);
                 let wrist =
                     add(add([shoulder[0], shoulder[1], shoulder[2] + up], mul(dir, 0.35)), mul(left, side * -0.05));
-                let reach = sub(wrist, shoulder);
-                let r = norm(reach);
-                let wrist = if r > 0.97 * (upper + fore) {
-                    add(shoulder, mul(reach, 0.97 * (upper + fore) / r))
-                } else {
-                    wrist
-                };
+                let wrist = within_reach(shoulder, wrist, upper + fore);
                 out[el] = Some(ik(shoulder, wrist, upper, fore, add([0.0, 0.0, -1.0], mul(left, side))));
                 out[wr] = Some(wrist);
             }

@@ -59,7 +59,7 @@ pub const LATENCY_MS: f64 = 50.0;
 pub const SP_REST_M: f64 = 1.6 * 0.47 + 0.5 * 0.17 + 0.5 * 0.3 + 0.2 + 0.03 + 0.05;
 
 /// Joint offsets of an upright person facing -x, relative to the point between the feet.
-const BODY: [[f64; 3]; NUM_JOINTS] = [
+pub const BODY: [[f64; 3]; NUM_JOINTS] = [
     [-0.10, 0.00, 1.65], // nose
     [0.00, 0.20, 1.45],
     [0.00, -0.20, 1.45],
