@@ -4,26 +4,18 @@
 //! The filter is first started with all four cameras (one view cannot start a joint), then fed
 //! only the first n, so every figure is the cost of tracking with n views.
 
+mod panoptic_fixture;
+
 use std::hint::black_box;
 
-use calibration::RigSource;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use hrc_guard::fusion::{DltFusion, DltMode, Fusion, FusionConfig, ParticleFilter};
-use hrc_guard::io::panoptic_gt;
 use hrc_guard::sim::{SimConfig, Simulator};
 use hrc_guard::skeleton::Pose2D;
 
-const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/panoptic-band1");
-const CAMERAS: [&str; 4] = ["00_03", "00_12", "00_06", "00_23"];
-
 /// Per frame set: (timestamp, detections per camera) for body 0.
 fn frame_sets() -> (calibration::Rig, Vec<(u64, Vec<Pose2D>)>) {
-    let rig = RigSource::Panoptic(format!("{DATA}/calibration_160906_band1_hd.json").into())
-        .load()
-        .expect("bundled calibration");
-    let rig = rig.select(&CAMERAS).expect("cameras");
-    let frames =
-        panoptic_gt::read_dir(format!("{DATA}/hdPose3d_stage1_coco19").as_ref()).expect("bundled ground truth");
+    let (rig, frames) = panoptic_fixture::load();
     let mut sim = Simulator::new(SimConfig { noise_px: 3.0, dropout: 0.2, outliers: 0.1, seed: 1 });
     // Loop the 20 frames forwards and backwards so the filter tracks a continuous motion for as
     // long as criterion runs.

@@ -4,25 +4,17 @@
 //! people's detections in every camera together. The tracks are born before measuring, so each
 //! figure is the steady state of tracking n people.
 
+mod panoptic_fixture;
+
 use std::hint::black_box;
 
-use calibration::RigSource;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use hrc_guard::fusion::FusionConfig;
-use hrc_guard::io::panoptic_gt;
 use hrc_guard::sim::{SimConfig, Simulator};
 use hrc_guard::tracking::{CameraPersons, Tracker, TrackerConfig};
 
-const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/panoptic-band1");
-const CAMERAS: [&str; 4] = ["00_03", "00_12", "00_06", "00_23"];
-
 fn benches(c: &mut Criterion) {
-    let rig = RigSource::Panoptic(format!("{DATA}/calibration_160906_band1_hd.json").into())
-        .load()
-        .expect("bundled calibration");
-    let rig = rig.select(&CAMERAS).expect("cameras");
-    let frames =
-        panoptic_gt::read_dir(format!("{DATA}/hdPose3d_stage1_coco19").as_ref()).expect("bundled ground truth");
+    let (rig, frames) = panoptic_fixture::load();
     let mut g = c.benchmark_group("tracking");
     for people in 1..=3 {
         let mut sim = Simulator::new(SimConfig { noise_px: 3.0, dropout: 0.2, outliers: 0.05, seed: 1 });
