@@ -4,7 +4,13 @@
 cd /mnt
 export LD_LIBRARY_PATH=/mnt/lib
 D=./hrc-guard
-SIM=/sys/devices/platform/gpio-sim.0/gpiochip0
+ARCH=$(uname -m)
+# The gpio-sim chip by its label (init names it "hrc-sim"): its number is the machine's business
+# (on arm64 -M virt the PL061 is gpiochip0). The daemon runs on copies of the configs naming it.
+CHIP=$(gpiodetect | sed -n 's/^\(gpiochip[0-9]*\) \[hrc-sim\].*/\1/p')
+SIM=$(ls -d /sys/devices/platform/gpio-sim.*/"$CHIP" 2>/dev/null | head -1)
+sed "s#^chip = .*#chip = \"/dev/$CHIP\"#" safety.toml > /tmp/safety.toml
+sed -e 's#^safety = .*#safety = "/tmp/safety.toml"#' -e 's#= "pose2sim-demo#= "/mnt/pose2sim-demo#' appliance.toml > /tmp/appliance.toml
 STOP_V=$SIM/sim_gpio0/value
 WARN_V=$SIM/sim_gpio1/value
 FPS=15
@@ -16,20 +22,15 @@ json_num() { sed -n "s/.*\"$2\":\([0-9.]*\).*/\1/p" "$1"; }
 metric() { wget -qO- http://127.0.0.1:9187/metrics 2>/dev/null | grep "^$1" | awk '{print $2}'; }
 within() { awk -v v="$1" -v lo="$2" -v hi="$3" 'BEGIN{exit !(v!="" && v>=lo && v<=hi)}'; }
 start_daemon() {
-  $D run "${1:-appliance.toml}" >>$LOG 2>&1 &
+  $D run "${1:-/tmp/appliance.toml}" >>$LOG 2>&1 &
   PID=$!
   i=0; while [ $i -lt 600 ]; do [ "$(cat $STOP_V)" = 1 ] && return 0; sleep 0.1; i=$((i+1)); done
   return 1
 }
 stop_daemon() { kill "$PID" 2>/dev/null; wait "$PID" 2>/dev/null; }
-reload_vivid() {
-  rmmod vivid && insmod /lib/modules/vivid.ko n_devs=4 node_types=0x1,0x1,0x1,0x1 num_inputs=1,1,1,1 \
-    input_types=0,0,0,0 allocators=0,0,0,0 || return 1
-  rm -f /dev/v4l/by-path/*; i=0
-  for v in /dev/video*; do ln -s $v /dev/v4l/by-path/platform-vivid.$i-video-index0; i=$((i+1)); done
-}
 
-echo "INFO kernel $(uname -r), $(ls /dev/v4l/by-path | wc -l) cameras, chip $(cat $SIM/label 2>/dev/null)"
+echo "INFO arch $ARCH, kernel $(uname -r), $(ls /dev/v4l/by-path | wc -l) cameras, gpio-sim chip '$CHIP' at $SIM"
+check "gpio-sim-chip-found-by-label $CHIP" sh -c "[ -n '$CHIP' ] && [ -f '$STOP_V' ]"
 
 # 1. The cameras themselves, through the real peer tool, at the rate the daemon will ask for.
 for d in /dev/v4l/by-path/*; do
@@ -96,9 +97,8 @@ stop_daemon
 check "sigterm-leaves-stop" [ "$(cat $STOP_V)" = 0 ]
 
 # 5. Dynamic (toggle) mode: the square wave at the set rate, and a hung process stops it.
-sed 's/^mode = "level"/mode = "toggle"\ntoggle_hz = 10.0/' safety.toml > /tmp/safety-toggle.toml
-sed 's#^safety = .*#safety = "/tmp/safety-toggle.toml"#' appliance.toml > /tmp/appliance-toggle.toml
-sed -i 's#= "pose2sim-demo#= "/mnt/pose2sim-demo#' /tmp/appliance-toggle.toml
+sed 's/^mode = "level"/mode = "toggle"\ntoggle_hz = 10.0/' /tmp/safety.toml > /tmp/safety-toggle.toml
+sed 's#^safety = .*#safety = "/tmp/safety-toggle.toml"#' /tmp/appliance.toml > /tmp/appliance-toggle.toml
 if start_daemon /tmp/appliance-toggle.toml; then pass "daemon-toggle-starts"; else fail "daemon-toggle-starts"; tail -5 $LOG; fi
 sleep 1
 edges=$(awk -v f=$STOP_V 'BEGIN{
@@ -117,9 +117,16 @@ check "hang-wave-stops-within-100ms $g" within "$g" 0 100
 check "hang-can-timeout-within-150ms $c" within "$c" 0 150
 kill -9 $PID; kill -CONT $PID 2>/dev/null; wait $PID 2>/dev/null
 
-# 6. A camera unplugged (vivid's Disconnect control): camera_stale -> STOP; the replug is seen.
+# 6. A camera unplugged and replugged. vivid's Disconnect control is the unplug: it unregisters
+# the node, so the daemon's handle gets ENODEV and new opens fail; vivid re-registers the node
+# ("reconnect") when the last handle on it closes: the replug. The suite holds its own handle
+# (fd 3, no streaming) so the camera stays unplugged after the daemon has let go, for as long as
+# the suite chooses; closing fd 3 is the replug. (Reloading the vivid module instead cannot work
+# while the daemon streams the other three cameras: the module is in use.)
+CAM0=/dev/v4l/by-path/platform-vivid.0-video-index0
 start_daemon || fail "daemon-restart-2"
-timeout 40 $D measure-reaction --ready-timeout-s 15 --fault "v4l2-ctl -d /dev/v4l/by-path/platform-vivid.0-video-index0 -c disconnect=1" \
+exec 3<"$CAM0"
+timeout 40 $D measure-reaction --ready-timeout-s 15 --fault "v4l2-ctl -d $CAM0 -c disconnect=1" \
   --gpio-value $STOP_V --can vcan0 --json > /tmp/r.json 2>/dev/null
 echo "INFO unplug $(cat /tmp/r.json)"
 g=$(json_num /tmp/r.json gpio_ms); c=$(json_num /tmp/r.json can_ms)
@@ -134,7 +141,13 @@ ibytes=$(cat "$inc"/seg-*.hrcs 2>/dev/null | wc -c)
 echo "MEASURE incident_sets $isets sets"; echo "MEASURE incident_bytes $ibytes bytes"
 check "incident-record-after-unplug $inc $isets sets $ibytes bytes" sh -c "[ -n '$inc' ] && [ '${isets:-0}' -ge 20 ] && [ $ibytes -ge $(( ${isets:-0} * 3 * 320 * 180 * 3 )) ]"
 check "incident-metric-counts-it" sh -c "[ \"\$(wget -qO- http://127.0.0.1:9187/metrics | grep '^hrc_incidents_written_total' | awk '{print \$2}')\" -ge 1 ]"
-reload_vivid || fail "vivid-reload"
+# Still unplugged 2 s later: every reopen (each 250 ms) failed, the outputs stay at STOP.
+sleep 2
+o=$(metric 'hrc_camera_opens_total{camera="cam01"}'); tries=$(grep -c 'platform-vivid.0-video-index0: open: No such device' $LOG)
+echo "INFO camera absent 2 s: opens=$o, failed reopens logged=$tries"
+check "camera-absent-stays-stopped opens=$o failed-reopens=$tries" sh -c "[ '$o' = 1 ] && [ $tries -ge 2 ] && [ \"\$(cat $STOP_V)\" = 0 ]"
+exec 3<&-
+check "camera-replug-vivid-reconnects" sh -c "dmesg | grep -q 'reconnect'"
 i=0; o=0; while [ $i -lt 40 ]; do o=$(metric 'hrc_camera_opens_total{camera="cam01"}'); [ "$o" = 2 ] && break; sleep 0.25; i=$((i+1)); done
 check "camera-replug-reopened opens=$o" [ "$o" = 2 ]
 i=0; while [ $i -lt 100 ] && [ "$(cat $STOP_V)" != 1 ]; do sleep 0.1; i=$((i+1)); done
@@ -143,7 +156,7 @@ stop_daemon
 
 # 7. hrc-guard record on the four vivid cameras (the daemon stopped: a camera streams to one process).
 rm -rf /tmp/rec
-timeout 30 $D record appliance.toml --out /tmp/rec --duration-s 3 --json > /tmp/rec.json 2>>$LOG
+timeout 30 $D record /tmp/appliance.toml --out /tmp/rec --duration-s 3 --json > /tmp/rec.json 2>>$LOG
 echo "INFO record $(cat /tmp/rec.json)"
 rsets=$(json_num /tmp/rec.json sets); rbytes=$(cat /tmp/rec/seg-*.hrcs 2>/dev/null | wc -c)
 echo "MEASURE record_sets_in_3s $rsets sets"
