@@ -18,8 +18,13 @@ LOG=/tmp/daemon.log
 pass() { echo "PASS $*"; }
 fail() { echo "FAIL $*"; }
 check() { name=$1; shift; if "$@"; then pass "$name"; else fail "$name"; fi; }
+# Where the guest's time goes: each part of the suite starts with its uptime.
+part() { echo "INFO part $1 uptime=$(cut -d' ' -f1 /proc/uptime)"; }
 json_num() { sed -n "s/.*\"$2\":\([0-9.]*\).*/\1/p" "$1"; }
 metric() { wget -qO- http://127.0.0.1:9187/metrics 2>/dev/null | grep "^$1" | awk '{print $2}'; }
+# Total size of files from their metadata: busybox wc -c on a pipe counts byte by byte, which for
+# the ~100 MB of a recording takes minutes in an emulated guest.
+bytes_of() { ls -ln "$@" 2>/dev/null | awk '{s+=$5} END{print s+0}'; }
 within() { awk -v v="$1" -v lo="$2" -v hi="$3" 'BEGIN{exit !(v!="" && v>=lo && v<=hi)}'; }
 start_daemon() {
   $D run "${1:-/tmp/appliance.toml}" >>$LOG 2>&1 &
@@ -33,6 +38,7 @@ echo "INFO arch $ARCH, kernel $(uname -r), $(ls /dev/v4l/by-path | wc -l) camera
 check "gpio-sim-chip-found-by-label $CHIP" sh -c "[ -n '$CHIP' ] && [ -f '$STOP_V' ]"
 
 # 1. The cameras themselves, through the real peer tool, at the rate the daemon will ask for.
+part cameras
 for d in /dev/v4l/by-path/*; do
   n=$(basename $d)
   v4l2-ctl -d $d --set-fmt-video=width=320,height=180,pixelformat=YUYV --set-parm=$FPS \
@@ -43,6 +49,7 @@ for d in /dev/v4l/by-path/*; do
 done
 
 # 2. The daemon, level mode: RUN reached, four cameras at the set rate, CAN stream valid, GPIO levels.
+part daemon-level
 if start_daemon; then pass "daemon-reaches-run"; else fail "daemon-reaches-run"; fi
 grep -E "decision|supervisor|ERROR" $LOG | head -12 | sed 's/^/INFO   /' 
 f1=/tmp/m1; f2=/tmp/m2
@@ -77,6 +84,7 @@ echo "MEASURE can_max_gap_ms $gap ms"
 check "can-monitor-stream-valid $acc pairs" sh -c "[ '$acc' -ge 120 ] && grep -q '\"errors\":{}' /tmp/mon.json && grep -q '\"timeouts\":0' /tmp/mon.json && grep -q '\"last_state\":\"run\"' /tmp/mon.json"
 
 # 3. SIGKILL: the kernel releases the lines (pull-down: STOP); the CAN receiver times out.
+part sigkill
 timeout 40 $D measure-reaction --ready-timeout-s 15 --fault "kill -9 $PID" --gpio-value $STOP_V --can vcan0 --json > /tmp/r.json 2>/dev/null
 echo "INFO sigkill $(cat /tmp/r.json)"
 g=$(json_num /tmp/r.json gpio_ms); c=$(json_num /tmp/r.json can_ms)
@@ -86,6 +94,7 @@ check "sigkill-can-timeout-within-150ms $c" within "$c" 0 150
 wait $PID 2>/dev/null
 
 # 4. CAN interface down: a write error is an output fault, GPIO drops.
+part can-down
 start_daemon || fail "daemon-restart-1"
 timeout 40 $D measure-reaction --ready-timeout-s 15 --fault "ip link set vcan0 down" --gpio-value $STOP_V --json > /tmp/r.json 2>/dev/null
 g=$(json_num /tmp/r.json gpio_ms); echo "MEASURE reaction_can_down_gpio_ms $g ms"
@@ -97,6 +106,7 @@ stop_daemon
 check "sigterm-leaves-stop" [ "$(cat $STOP_V)" = 0 ]
 
 # 5. Dynamic (toggle) mode: the square wave at the set rate, and a hung process stops it.
+part toggle
 sed 's/^mode = "level"/mode = "toggle"\ntoggle_hz = 10.0/' /tmp/safety.toml > /tmp/safety-toggle.toml
 sed 's#^safety = .*#safety = "/tmp/safety-toggle.toml"#' /tmp/appliance.toml > /tmp/appliance-toggle.toml
 if start_daemon /tmp/appliance-toggle.toml; then pass "daemon-toggle-starts"; else fail "daemon-toggle-starts"; tail -5 $LOG; fi
@@ -123,6 +133,7 @@ kill -9 $PID; kill -CONT $PID 2>/dev/null; wait $PID 2>/dev/null
 # (fd 3, no streaming) so the camera stays unplugged after the daemon has let go, for as long as
 # the suite chooses; closing fd 3 is the replug. (Reloading the vivid module instead cannot work
 # while the daemon streams the other three cameras: the module is in use.)
+part unplug
 CAM0=/dev/v4l/by-path/platform-vivid.0-video-index0
 start_daemon || fail "daemon-restart-2"
 exec 3<"$CAM0"
@@ -137,7 +148,7 @@ check "camera-unplug-can-says-camera-fault" sh -c "$D can-monitor vcan0 --durati
 # The STOP left an incident record: the last 2 s of frame sets, frames included.
 i=0; inc=""; while [ $i -lt 40 ]; do inc=$(ls -d /tmp/incidents/incident-*-camera_fault 2>/dev/null | head -1); [ -n "$inc" ] && break; sleep 0.25; i=$((i+1)); done
 isets=$(sed -n 's/.*"sets": \([0-9]*\).*/\1/p' "$inc/manifest.json" 2>/dev/null)
-ibytes=$(cat "$inc"/seg-*.hrcs 2>/dev/null | wc -c)
+ibytes=$(bytes_of "$inc"/seg-*.hrcs)
 echo "MEASURE incident_sets $isets sets"; echo "MEASURE incident_bytes $ibytes bytes"
 check "incident-record-after-unplug $inc $isets sets $ibytes bytes" sh -c "[ -n '$inc' ] && [ '${isets:-0}' -ge 20 ] && [ $ibytes -ge $(( ${isets:-0} * 3 * 320 * 180 * 3 )) ]"
 check "incident-metric-counts-it" sh -c "[ \"\$(wget -qO- http://127.0.0.1:9187/metrics | grep '^hrc_incidents_written_total' | awk '{print \$2}')\" -ge 1 ]"
@@ -155,10 +166,12 @@ check "camera-replug-back-to-run (auto fault restart)" [ "$(cat $STOP_V)" = 1 ]
 stop_daemon
 
 # 7. hrc-guard record on the four vivid cameras (the daemon stopped: a camera streams to one process).
+part record
 rm -rf /tmp/rec
 timeout 30 $D record /tmp/appliance.toml --out /tmp/rec --duration-s 3 --json > /tmp/rec.json 2>>$LOG
 echo "INFO record $(cat /tmp/rec.json)"
-rsets=$(json_num /tmp/rec.json sets); rbytes=$(cat /tmp/rec/seg-*.hrcs 2>/dev/null | wc -c)
+rsets=$(json_num /tmp/rec.json sets); rbytes=$(bytes_of /tmp/rec/seg-*.hrcs)
 echo "MEASURE record_sets_in_3s $rsets sets"
 check "record-vivid-3s $rsets sets $rbytes bytes" sh -c "[ '${rsets:-0}' -ge 30 ] && [ $rbytes -ge $(( ${rsets:-0} * 3 * 320 * 180 * 3 )) ] && ! ls /tmp/rec/*.tmp 2>/dev/null"
 echo "INFO daemon log tail:"; tail -5 $LOG | sed 's/^/INFO   /'
+part end
