@@ -59,6 +59,9 @@ pub struct Reaction {
     pub can_ms: Option<f64>,
     /// "stop_message" or "receiver_timeout".
     pub can_how: Option<String>,
+    /// The reason the first STOP message gave (with "stop_message"): tells whether the STOP
+    /// timed was the injected fault's or another one that happened to come first.
+    pub can_reason: Option<String>,
 }
 
 /// A square wave watched as a watchdog relay watches it: stopped once no edge came for the hold
@@ -131,7 +134,7 @@ pub fn run(a: MeasureArgs) -> Result<()> {
     let t0 = kernel_monotonic_ns();
     let mut child =
         std::process::Command::new("sh").arg("-c").arg(&a.fault).spawn().context("running the fault command")?;
-    let (mut gpio_ms, mut can_ms, mut can_how) = (None, None, None);
+    let (mut gpio_ms, mut can_ms, mut can_how, mut can_reason) = (None, None, None, None);
     let mut low_since: Option<u64> = None;
     // The wave's edges keep being followed across the fault: a stop is timed from its last edge.
     loop {
@@ -161,6 +164,7 @@ pub fn run(a: MeasureArgs) -> Result<()> {
                 {
                     can_ms = Some(ms(now - t0));
                     can_how = Some("stop_message".to_string());
+                    can_reason = Some(m.reason.name().to_string());
                 }
             }
             let now = kernel_monotonic_ns();
@@ -176,7 +180,7 @@ pub fn run(a: MeasureArgs) -> Result<()> {
         }
     }
     let _ = child.wait();
-    let r = Reaction { fault: a.fault, gpio_ms, can_ms, can_how };
+    let r = Reaction { fault: a.fault, gpio_ms, can_ms, can_how, can_reason };
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
     } else {

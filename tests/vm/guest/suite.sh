@@ -2,8 +2,11 @@
 # The virtual-hardware suite, run inside the guest by tests/vm/run. Prints one line per check:
 # "PASS name detail" / "FAIL name detail", and "MEASURE key value unit" for the figures.
 cd /mnt
-export LD_LIBRARY_PATH=/mnt/lib
-D=./hrc-guard
+# The daemon and its libraries run from the guest's RAM, and only the daemon gets them: a peer tool
+# loading its libraries over 9p takes seconds to start in the emulated guest, which would land in
+# the reaction times (measure-reaction starts its clock when it starts the fault command).
+cp ./hrc-guard /tmp/hrc-guard && cp -r ./lib /tmp/lib
+D="env LD_LIBRARY_PATH=/tmp/lib /tmp/hrc-guard"
 ARCH=$(uname -m)
 # The gpio-sim chip by its label (init names it "hrc-sim"): its number is the machine's business
 # (on arm64 -M virt the PL061 is gpiochip0). The daemon runs on copies of the configs naming it.
@@ -47,6 +50,18 @@ for d in /dev/v4l/by-path/*; do
   echo "MEASURE v4l2ctl_fps_$n $f fps"
   if within "$f" 13.5 16.5; then pass "v4l2-ctl-rate-$n $f fps"; else fail "v4l2-ctl-rate-$n got '$f' fps, want $FPS"; fi
 done
+
+# measure-reaction times a fault from the moment it starts the fault command (sh -c CMD), so each
+# reaction time below includes that command's own start-up, which emulation makes slow. Measured
+# here with harmless commands of the same kind (mean of 5, /proc/uptime resolution 10 ms).
+part fault-tools
+cost_ms() {
+  a=$(cut -d' ' -f1 /proc/uptime); for i in 1 2 3 4 5; do sh -c "$1" >/dev/null 2>&1; done
+  awk -v a="$a" -v b="$(cut -d' ' -f1 /proc/uptime)" 'BEGIN{printf "%.0f", (b-a)*1000/5}'
+}
+echo "MEASURE fault_cmd_start_kill_ms $(cost_ms 'kill -0 $$') ms"
+echo "MEASURE fault_cmd_start_ip_ms $(cost_ms 'ip link show vcan0') ms"
+echo "MEASURE fault_cmd_start_v4l2ctl_ms $(cost_ms 'v4l2-ctl -d /dev/v4l/by-path/platform-vivid.1-video-index0 -C brightness') ms"
 
 # 2. The daemon, level mode: RUN reached, four cameras at the set rate, CAN stream valid, GPIO levels.
 part daemon-level
@@ -144,7 +159,9 @@ g=$(json_num /tmp/r.json gpio_ms); c=$(json_num /tmp/r.json can_ms)
 echo "MEASURE reaction_camera_unplug_gpio_ms $g ms"; echo "MEASURE reaction_camera_unplug_can_ms $c ms"
 check "camera-unplug-gpio-stop-within-400ms $g" within "$g" 0 400
 check "camera-unplug-can-stop-within-400ms $c" within "$c" 0 400
-check "camera-unplug-can-says-camera-fault" sh -c "$D can-monitor vcan0 --duration-s 0.5 --json 2>/dev/null | grep -q '\"last_reason\":\"camera_fault\"'"
+# The STOP timed must be the unplug's, not another that came first.
+check "camera-unplug-first-stop-says-camera-fault" grep -q '"can_reason":"camera_fault"' /tmp/r.json
+check "camera-unplug-can-still-says-camera-fault" sh -c "$D can-monitor vcan0 --duration-s 0.5 --json 2>/dev/null | grep -q '\"last_reason\":\"camera_fault\"'"
 # The STOP left an incident record: the last 2 s of frame sets, frames included.
 i=0; inc=""; while [ $i -lt 40 ]; do inc=$(ls -d /tmp/incidents/incident-*-camera_fault 2>/dev/null | head -1); [ -n "$inc" ] && break; sleep 0.25; i=$((i+1)); done
 isets=$(sed -n 's/.*"sets": \([0-9]*\).*/\1/p' "$inc/manifest.json" 2>/dev/null)
