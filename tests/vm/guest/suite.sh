@@ -92,15 +92,26 @@ CD=$!; sleep 2.2; kill $CD 2>/dev/null; wait $CD 2>/dev/null
 n0=$(grep -c ' vcan0 1A0#' /tmp/candump.log); n1=$(grep -c ' vcan0 1A1#' /tmp/candump.log)
 echo "MEASURE candump_frames_1A0_in_2s $n0 frames"
 # Sender side of the pair window: the kernel's receive stamps (candump -L) from each 0x1A0 to the
-# 0x1A1 copy after it; can-monitor below stamps in user space, so it also sees its own delays.
-pg=$(awk '$2=="vcan0"{t=substr($1,2,length($1)-2)+0; id=substr($3,1,3)
-  if (id=="1A0") {t0=t} else if (id=="1A1" && t0!="") {g=(t-t0)*1000; n++; if (g>m) m=g; if (g>10) late++; t0=""}}
-  END{printf "%.3f %d %d", m, late, n}' /tmp/candump.log)
+# 0x1A1 copy after it ("max_ms late_over_10ms pairs"); can-monitor stamps in user space, so it
+# also sees its own scheduling delays.
+pair_gaps() {
+  awk '$2=="vcan0"{t=substr($1,2,length($1)-2)+0; id=substr($3,1,3)
+    if (id=="1A0") {t0=t} else if (id=="1A1" && t0!="") {g=(t-t0)*1000; n++; if (g>m) m=g; if (g>10) late++; t0=""}}
+    END{printf "%.3f %d %d", m, late, n}' "$1"
+}
+pg=$(pair_gaps /tmp/candump.log)
 echo "MEASURE can_pair_gap_max_ms ${pg%% *} ms"
 echo "INFO candump pairs: max copy gap ${pg%% *} ms, over the 10 ms window: $(echo $pg | cut -d' ' -f2) of $(echo $pg | cut -d' ' -f3)"
 check "candump-sees-both-ids-at-cycle $n0/$n1 in 2.2 s" sh -c "[ $n0 -ge 80 ] && [ $n1 -ge 80 ] && [ $((n0 - n1)) -le 2 ] && [ $((n1 - n0)) -le 2 ]"
+# candump alongside, so the kernel's stamps of the very frames can-monitor judges are at hand.
+candump -L -T 4000 vcan0 > /tmp/candump-mon.log 2>/dev/null &
+CD=$!
 $D can-monitor vcan0 --duration-s 3 --json > /tmp/mon.json 2>/dev/null
+kill $CD 2>/dev/null; wait $CD 2>/dev/null
 echo "INFO can-monitor $(cat /tmp/mon.json)"
+pg=$(pair_gaps /tmp/candump-mon.log)
+echo "MEASURE can_pair_gap_during_monitor_max_ms ${pg%% *} ms"
+echo "INFO candump during can-monitor: max copy gap ${pg%% *} ms, over the 10 ms window: $(echo $pg | cut -d' ' -f2) of $(echo $pg | cut -d' ' -f3)"
 acc=$(json_num /tmp/mon.json accepted); gap=$(json_num /tmp/mon.json max_gap_ms)
 echo "MEASURE can_max_gap_ms $gap ms"
 check "can-monitor-stream-valid $acc pairs" sh -c "[ '$acc' -ge 120 ] && grep -q '\"errors\":{}' /tmp/mon.json && grep -q '\"timeouts\":0' /tmp/mon.json && grep -q '\"last_state\":\"run\"' /tmp/mon.json"
