@@ -98,14 +98,15 @@ pub fn run(a: CanMonitorArgs) -> Result<()> {
         let got = listener.recv(Duration::from_millis(10)).with_context(|| format!("reading {}", a.iface))?;
         let now = hal::clock::kernel_monotonic_ns();
         match got {
-            Some(Received::Data { id, data, len }) => match rx.feed(id, &data[..len], now) {
+            // Judged by the kernel's arrival stamps, as a receiver on the bus would judge it.
+            Some(Received::Data { id, data, len, arrival_ns }) => match rx.feed(id, &data[..len], arrival_ns) {
                 Ok(Some(m)) => {
                     s.accepted += 1;
                     s.by_state[m.state as usize] += 1;
                     if let Some(l) = last_ok_ns {
-                        s.max_gap_ms = s.max_gap_ms.max((now - l) as f64 * 1e-6);
+                        s.max_gap_ms = s.max_gap_ms.max(arrival_ns.saturating_sub(l) as f64 * 1e-6);
                     }
-                    last_ok_ns = Some(now);
+                    last_ok_ns = Some(arrival_ns);
                     in_timeout = false;
                     let state = match m.state {
                         WireState::Run => "run",

@@ -122,8 +122,8 @@ pub fn run(a: MeasureArgs) -> Result<()> {
             }
         }
         if let Some(l) = &listener {
-            if let Some(Received::Data { id, data, len }) = l.recv(Duration::from_millis(1))?
-                && let Ok(Some(m)) = rx.feed(id, &data[..len], kernel_monotonic_ns())
+            if let Some(Received::Data { id, data, len, arrival_ns }) = l.recv(Duration::from_millis(1))?
+                && let Ok(Some(m)) = rx.feed(id, &data[..len], arrival_ns)
             {
                 can_run = m.state != WireState::Stop;
             }
@@ -157,12 +157,12 @@ pub fn run(a: MeasureArgs) -> Result<()> {
             }
         }
         if let (Some(l), None) = (&listener, can_ms) {
-            if let Some(Received::Data { id, data, len }) = l.recv(Duration::from_millis(1))? {
-                let now = kernel_monotonic_ns();
-                if let Ok(Some(m)) = rx.feed(id, &data[..len], now)
+            // The kernel's arrival stamp: the STOP's time on the bus, not when this loop read it.
+            if let Some(Received::Data { id, data, len, arrival_ns }) = l.recv(Duration::from_millis(1))? {
+                if let Ok(Some(m)) = rx.feed(id, &data[..len], arrival_ns)
                     && m.state == WireState::Stop
                 {
-                    can_ms = Some(ms(now - t0));
+                    can_ms = Some(ms(arrival_ns.saturating_sub(t0)));
                     can_how = Some("stop_message".to_string());
                     can_reason = Some(m.reason.name().to_string());
                 }

@@ -5,7 +5,7 @@
 pub mod codec;
 
 use std::io;
-use std::time::Duration;
+use std::time::{Duration, SystemTime};
 
 use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Frame, Socket, SocketOptions, StandardId};
 use thiserror::Error;
@@ -113,7 +113,8 @@ pub struct CanListener {
     socket: CanSocket,
 }
 
-/// One received frame: identifier, data (up to 8), its length, or an error frame's text.
+/// One received frame: identifier, data (up to 8), its length and arrival time, or an error
+/// frame's text.
 #[derive(Debug, Clone)]
 pub enum Received {
     /// A data frame.
@@ -124,6 +125,9 @@ pub enum Received {
         data: [u8; 8],
         /// Length.
         len: usize,
+        /// When the kernel received it (`SO_TIMESTAMPNS`), on the monotonic clock, ns: a
+        /// receiver's pair window and gaps judge the bus, not how late this process got to read.
+        arrival_ns: u64,
     },
     /// A controller error frame.
     Error(String),
@@ -137,21 +141,33 @@ impl CanListener {
         let mask = libc::CAN_SFF_MASK & !1;
         socket.set_filters(&[(u32::from(base_id) & mask, mask | libc::CAN_EFF_FLAG)]).map_err(open_err)?;
         socket.set_error_filter_accept_all().map_err(open_err)?;
+        socket.set_recv_timestamp(true).map_err(open_err)?;
         Ok(CanListener { socket })
     }
 
     /// The next frame, or `Ok(None)` after `timeout` without one.
     pub fn recv(&self, timeout: Duration) -> io::Result<Option<Received>> {
-        match self.socket.read_frame_timeout(timeout) {
-            Ok(CanFrame::Error(e)) => Ok(Some(Received::Error(e.into_error().to_string()))),
-            Ok(f) => {
+        // SO_RCVTIMEO: zero would mean "block forever".
+        self.socket.set_read_timeout(timeout.max(Duration::from_micros(1)))?;
+        match self.socket.read_frame_with_timestamps() {
+            Ok((CanFrame::Error(e), _)) => Ok(Some(Received::Error(e.into_error().to_string()))),
+            Ok((f, ts)) => {
                 let mut data = [0u8; 8];
                 let len = f.data().len().min(8);
                 data[..len].copy_from_slice(&f.data()[..len]);
-                Ok(Some(Received::Data { id: (f.raw_id() & libc::CAN_SFF_MASK) as u16, data, len }))
+                let arrival_ns = monotonic_from_wall(ts.socket);
+                Ok(Some(Received::Data { id: (f.raw_id() & libc::CAN_SFF_MASK) as u16, data, len, arrival_ns }))
             }
             Err(e) if matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut) => Ok(None),
             Err(e) => Err(e),
         }
     }
+}
+
+/// A kernel receive stamp (wall clock, as SO_TIMESTAMPNS gives it) moved onto the monotonic clock
+/// by its age now; without a stamp, now.
+fn monotonic_from_wall(stamp: Option<SystemTime>) -> u64 {
+    let now_ns = crate::clock::kernel_monotonic_ns();
+    let age_ns = stamp.and_then(|t| SystemTime::now().duration_since(t).ok()).map_or(0, |d| d.as_nanos() as u64);
+    now_ns.saturating_sub(age_ns)
 }
