@@ -21,7 +21,7 @@ use hrc_guard::appliance::incident::{IncidentRecorder, IncidentSettings};
 use hrc_guard::appliance::recording::{CameraInfo, Manifest};
 use hrc_guard::appliance::shared::{Shared, stop_message};
 use hrc_guard::safety::MAX_CAMERAS;
-use hrc_guard::skeleton::{EMPTY_POSE2D, Pose2D};
+use hrc_guard::tracking::CameraPersons;
 
 #[test]
 fn the_counter_sees_an_allocation() {
@@ -49,10 +49,8 @@ fn cycle_counted(r: &mut appliance_common::Rig, unplugged: Option<usize>) -> usi
     n
 }
 
-#[test]
-fn the_pipeline_cycle_and_output_encoding_allocate_nothing_in_run_and_in_stop() {
-    let tmp = tempfile::tempdir().unwrap();
-    let mut r = rig(tmp.path().join("incidents"));
+/// Steady RUN, then cam02 unplugged and steady STOP: no allocation in either, with `r`'s people.
+fn no_allocation_in_run_and_stop(mut r: appliance_common::Rig, persons: u64) {
     r.reach_run();
     // Warm-up: the ring fills once round, the filter settles.
     for _ in 0..20 {
@@ -61,9 +59,10 @@ fn the_pipeline_cycle_and_output_encoding_allocate_nothing_in_run_and_in_stop() 
     let mut run_allocs = Vec::new();
     for _ in 0..30 {
         run_allocs.push(cycle_counted(&mut r, None));
-        assert_eq!(r.shared.decision.load().state, WireState::Run, "steady RUN");
+        assert_eq!(r.shared.decision.load().state, WireState::Run, "steady RUN: {:?}", r.run.decision());
     }
     assert_eq!(run_allocs.iter().sum::<usize>(), 0, "allocations per RUN cycle: {run_allocs:?}");
+    assert_eq!(r.shared.persons.load(Relaxed), persons, "persons tracked");
 
     // Unplug cam02; the transition to STOP logs (allocates) and is not counted.
     while r.shared.decision.load().state != WireState::Stop {
@@ -83,6 +82,22 @@ fn the_pipeline_cycle_and_output_encoding_allocate_nothing_in_run_and_in_stop() 
 }
 
 #[test]
+fn the_pipeline_cycle_and_output_encoding_allocate_nothing_in_run_and_in_stop() {
+    let _serial = appliance_common::serial();
+    let tmp = tempfile::tempdir().unwrap();
+    no_allocation_in_run_and_stop(rig(tmp.path().join("incidents")), 1);
+}
+
+#[test]
+fn with_two_people_tracked_the_cycle_allocates_nothing_either() {
+    let _serial = appliance_common::serial();
+    // OpenPose's raw detections: the participant and, in cam01 and cam02, a bystander.
+    let tmp = tempfile::tempdir().unwrap();
+    let r = appliance_common::rig_with(tmp.path().join("incidents"), "pose", appliance_common::guest_safety(), 4);
+    no_allocation_in_run_and_stop(r, 2);
+}
+
+#[test]
 fn the_incident_ring_and_its_hand_off_allocate_nothing() {
     let tmp = tempfile::tempdir().unwrap();
     let cams: Vec<(String, String)> = NAMES.iter().map(|n| (n.to_string(), format!("/dev/{n}"))).collect();
@@ -96,7 +111,15 @@ fn the_incident_ring_and_its_hand_off_allocate_nothing() {
         Arc::clone(&shared),
     )
     .unwrap();
-    let poses: [Pose2D; MAX_CAMERAS] = [EMPTY_POSE2D; MAX_CAMERAS];
+    // Two persons in every camera: the ring copies them without allocating.
+    let mut poses: [CameraPersons; MAX_CAMERAS] = std::array::from_fn(|_| CameraPersons::empty(0));
+    let body: hrc_guard::skeleton::Pose2D = std::array::from_fn(|j| {
+        Some(hrc_guard::skeleton::Keypoint2D { x_px: 10.0 + j as f64, y_px: 20.0, confidence: 0.9 })
+    });
+    for p in &mut poses {
+        p.push(body);
+        p.push(body);
+    }
     let mut run = stop_message(Reason::None);
     run.state = WireState::Run;
     let stop = stop_message(Reason::CameraFault);

@@ -1,7 +1,10 @@
-//! The appliance's BlazePose 2D stage on real frames: the first frame of each bundled demo video
-//! placed where the capture threads put it (`Shared::cameras[c].latest`), one frame set, and the
-//! stage must find the participant in every camera; a camera not in the set gets no pose. Needs
-//! the models and libonnxruntime from `scripts/provision-models` (CI runs it first).
+//! The appliance's BlazePose 2D stage on real frames: the first frames of two bundled demo videos
+//! placed where the capture threads put them (`Shared::cameras[c].latest`), frame sets, and the
+//! stage must find every person: on cam01 the participant and the bystander at the back (Pose2Sim's
+//! own OpenPose run sees both, and so does `detect --max-persons`), on cam02 the participant (the
+//! bystander there is found on later frames: see `pose2d_multi.rs`); a camera not in the set gets
+//! nobody. With `max_persons = 1` the second person on cam01 is counted as dropped (the tracker's
+//! overflow doubt). Needs the models and libonnxruntime from `scripts/provision-models`.
 
 use std::path::Path;
 
@@ -11,7 +14,7 @@ use hrc_guard::appliance::shared::Shared;
 use hrc_guard::appliance::stage::{BlazePose, Pose2dStage};
 use hrc_guard::pose2d::runtime::Pose2dConfig;
 use hrc_guard::safety::MAX_CAMERAS;
-use hrc_guard::skeleton::{EMPTY_POSE2D, Pose2D};
+use hrc_guard::tracking::CameraPersons;
 
 #[test]
 fn blazepose_stage_finds_the_participant_in_live_frames() {
@@ -34,18 +37,36 @@ fn blazepose_stage_finds_the_participant_in_live_frames() {
     let mut set = FrameSet { reference_ns: 1_000_000, members: [None; MAX_CAMERAS], count: 2, skew_ns: 0 };
     set.members[0] = member(0);
     set.members[1] = member(0);
-    let mut out: [Pose2D; MAX_CAMERAS] = [EMPTY_POSE2D; MAX_CAMERAS];
+    let mut out: [CameraPersons; MAX_CAMERAS] = std::array::from_fn(|_| CameraPersons::empty(0));
     stage.detect(&set, &shared, &mut out);
     for (c, n) in names.iter().enumerate() {
-        let found = out[c].iter().flatten().filter(|k| k.confidence > 0.5).count();
-        assert!(found >= 10, "{n}: {found} joints");
-        for k in out[c].iter().flatten() {
-            assert!(k.x_px >= 0.0 && k.x_px < w as f64 && k.y_px >= 0.0 && k.y_px < h as f64, "{n}: {k:?}");
+        assert_eq!(out[c].timestamp_ns, 1_000_000, "{n}: stamped with the member's time");
+        assert_eq!(out[c].dropped, 0, "{n}");
+        // Joints in image pixels (the model may place a joint of a body at the edge a little
+        // outside the frame, as it was trained to).
+        let (mx, my) = (0.05 * w as f64, 0.05 * h as f64);
+        for p in &out[c].persons {
+            for k in p.iter().flatten() {
+                assert!(k.x_px > -mx && k.x_px < w as f64 + mx && k.y_px > -my && k.y_px < h as f64 + my, "{n}: {k:?}");
+            }
         }
+        // The participant: most of the body confident.
+        let best = out[c].persons.iter().map(|p| p.iter().flatten().filter(|k| k.confidence > 0.5).count()).max();
+        assert!(best >= Some(10), "{n}: participant joints {best:?}");
     }
-    // A camera missing from the set gets no pose.
+    assert_eq!(out[0].persons.len(), 2, "cam01: participant and bystander");
+    let nose_x: Vec<f64> = out[0].persons.iter().filter_map(|p| p[0].map(|k| k.x_px)).collect();
+    assert!(nose_x.len() == 2 && (nose_x[0] - nose_x[1]).abs() > 100.0, "cam01: two different people {nose_x:?}");
+    // A camera missing from the set gets nobody.
     set.members[1] = None;
     stage.detect(&set, &shared, &mut out);
-    assert!(out[1].iter().all(Option::is_none));
-    assert!(out[0].iter().flatten().count() >= 10);
+    assert!(out[1].persons.is_empty());
+    assert_eq!(out[0].persons.len(), 2);
+
+    // At most one person per camera: the bystander is counted, not reported.
+    let one = Pose2dConfig { max_persons: 1, ..Pose2dConfig::default() };
+    let mut stage = BlazePose::load(&one, names.len(), w, h).unwrap();
+    set.members[1] = member(0);
+    stage.detect(&set, &shared, &mut out);
+    assert_eq!((out[0].persons.len(), out[0].dropped), (1, 1), "cam01 with max_persons = 1");
 }

@@ -27,6 +27,7 @@ fn wait_for(what: &str, f: impl Fn() -> bool) {
 
 #[test]
 fn a_stop_leaves_an_incident_record_with_the_frames_from_before_it() {
+    let _serial = appliance_common::serial();
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("incidents");
     let mut r = rig(dir.clone());
@@ -35,7 +36,7 @@ fn a_stop_leaves_an_incident_record_with_the_frames_from_before_it() {
     for _ in 0..20 {
         r.tick(None);
     }
-    assert_eq!(r.shared.decision.load().state, WireState::Run);
+    assert_eq!(r.shared.decision.load().state, WireState::Run, "{:?}", r.run.decision());
     assert_eq!(r.shared.incidents_written.load(Relaxed), 0, "no incident while running");
     let stop_after_seq = r.seq;
     let mut ticks = 0;
@@ -69,8 +70,9 @@ fn a_stop_leaves_an_incident_record_with_the_frames_from_before_it() {
         assert!(s.header.reference_ns <= stop_ns);
         for (c, (m, f)) in s.header.members.iter().zip(&s.frames).enumerate() {
             let Some(m) = m else { continue };
-            let pose = m.pose.as_ref().expect("the stage's detections are kept");
-            assert!(pose.iter().flatten().count() >= 5, "cam{c}: a recorded pose");
+            let persons = m.persons.as_ref().expect("the stage's detections are kept");
+            assert_eq!(persons.len(), 1, "cam{c}: the recorded participant");
+            assert!(persons[0].iter().flatten().count() >= 5, "cam{c}: a recorded pose");
             let f = f.as_ref().expect("a member's frame is kept");
             assert_eq!((f.width, f.height), (W, H));
             let fed = r.fed.get(&(c, f.sequence)).expect("a frame that was fed");
@@ -89,6 +91,7 @@ fn a_stop_leaves_an_incident_record_with_the_frames_from_before_it() {
 
 #[test]
 fn a_failed_incident_write_is_counted_and_changes_no_decision() {
+    let _serial = appliance_common::serial();
     let tmp = tempfile::tempdir().unwrap();
     let file = tmp.path().join("not-a-dir");
     std::fs::write(&file, b"x").unwrap();
@@ -167,7 +170,8 @@ fn record_writes_the_videos_frame_sets_and_reads_back_identically() {
             assert!(got.rgb == f.rgb, "{name} set {i}: the video's frame {i}, byte for byte");
             assert_eq!(got.timestamp_ns, f.timestamp_ns);
             let member = s.header.members[c].as_ref().unwrap();
-            assert!(member.pose.as_ref().unwrap().iter().flatten().count() >= 5, "{name} set {i}: detections");
+            let persons = member.persons.as_ref().unwrap();
+            assert!(persons.iter().any(|p| p.iter().flatten().count() >= 5), "{name} set {i}: detections");
         }
     }
     for w in sets.windows(2) {

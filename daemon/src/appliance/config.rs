@@ -20,9 +20,13 @@ pub struct ApplianceConfig {
     /// Supervisor deadlines.
     #[serde(default)]
     pub supervisor: SupervisorConfig,
-    /// Fusion settings.
+    /// Fusion and tracking settings.
     #[serde(default)]
     pub fusion: FusionSection,
+    /// The activity classifier; none: every person's activity is unknown (the base separation
+    /// applies).
+    #[serde(default)]
+    pub activity: Option<ActivitySection>,
     /// Incident records on every STOP; none if absent.
     #[serde(default)]
     pub incident: Option<IncidentSection>,
@@ -73,19 +77,63 @@ pub struct Pose2dConfig {
     pub detections: Option<PathBuf>,
     /// The rig calibration (Pose2Sim TOML), needed by fusion.
     pub calibration: Option<PathBuf>,
+    /// For "blazepose": most persons per camera frame, each one landmark run (1..=8, default 4).
+    /// More found are counted, and one near the robot is a STOP (too_many_persons).
+    #[serde(default)]
+    pub max_persons: Option<usize>,
+    /// For "blazepose": every this many frames the detector looks for newcomers in one more
+    /// square of the frame (default 5; 0 = only when someone is lost or nobody is tracked).
+    #[serde(default)]
+    pub detect_every_frames: Option<u32>,
+    /// For "blazepose": side of the detector's tiles, px (default 720; 0 = whole frame only).
+    #[serde(default)]
+    pub detector_tile_px: Option<u32>,
+    /// For "blazepose": ONNX Runtime intra-op threads per camera (default 1).
+    #[serde(default)]
+    pub intra_threads: Option<usize>,
+}
+
+impl Pose2dConfig {
+    /// The 2D stage's runtime settings: the defaults, with what this table sets.
+    pub fn runtime(&self) -> crate::pose2d::runtime::Pose2dConfig {
+        let d = crate::pose2d::runtime::Pose2dConfig::default();
+        crate::pose2d::runtime::Pose2dConfig {
+            onnxruntime: self.onnxruntime.clone(),
+            models_dir: self.models_dir.clone(),
+            max_persons: self.max_persons.unwrap_or(d.max_persons),
+            detect_every_frames: self.detect_every_frames.unwrap_or(d.detect_every_frames),
+            detector_tile_px: self.detector_tile_px.unwrap_or(d.detector_tile_px),
+            intra_threads: self.intra_threads.unwrap_or(d.intra_threads),
+            ..d
+        }
+    }
+}
+
+/// `[activity]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActivitySection {
+    /// The activity model file (`hrc-guard train`'s output; relative to this file's folder).
+    pub model: PathBuf,
 }
 
 /// `[fusion]`.
 #[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct FusionSection {
     /// Particles per joint (the filter's cost is linear in it).
     pub particles_per_joint: usize,
+    /// Persons tracked at once (1..=8): one particle filter each, made at start-up. One more
+    /// near the robot is a STOP (too_many_persons).
+    pub max_tracks: usize,
 }
 
 impl Default for FusionSection {
     fn default() -> Self {
-        FusionSection { particles_per_joint: crate::fusion::FusionConfig::default().particles_per_joint }
+        FusionSection {
+            particles_per_joint: crate::fusion::FusionConfig::default().particles_per_joint,
+            max_tracks: crate::tracking::TrackerConfig::default().max_tracks,
+        }
     }
 }
 
@@ -177,6 +225,9 @@ impl ApplianceConfig {
         if let Some(i) = c.incident.as_mut() {
             resolve(&mut i.dir);
         }
+        if let Some(a) = c.activity.as_mut() {
+            resolve(&mut a.model);
+        }
         c.check().map_err(err)?;
         Ok(c)
     }
@@ -212,6 +263,14 @@ impl ApplianceConfig {
         if !(16..=4096).contains(&self.fusion.particles_per_joint) {
             return Err(format!("fusion.particles_per_joint = {}: must be 16..=4096", self.fusion.particles_per_joint));
         }
+        if !(1..=crate::tracking::MAX_TRACKS).contains(&self.fusion.max_tracks) {
+            return Err(format!(
+                "fusion.max_tracks = {}: must be 1..={}",
+                self.fusion.max_tracks,
+                crate::tracking::MAX_TRACKS
+            ));
+        }
+        self.pose2d.runtime().validate().map_err(|e| format!("pose2d.{e}"))?;
         let s = &self.supervisor;
         for (k, v) in [
             ("pipeline_deadline_ms", s.pipeline_deadline_ms),
@@ -270,5 +329,32 @@ mod tests {
         std::fs::write(&p, text.replace("seconds = 0.0", "seconds = 2.0")).unwrap();
         let c = ApplianceConfig::load(&p).unwrap();
         assert_eq!(c.incident.unwrap().dir, dir.path().join("inc"), "relative to the config's folder");
+    }
+
+    #[test]
+    fn persons_tracks_and_the_activity_model_are_configured_and_checked() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.toml");
+        let base = "safety = \"s.toml\"\n[capture]\nwidth = 320\nheight = 180\nfps = 30\nformat = \"yuyv\"\n\
+                    frame_set_tolerance_ms = 20.0\n";
+        let load = |extra: &str| {
+            std::fs::write(&p, format!("{base}{extra}")).unwrap();
+            ApplianceConfig::load(&p)
+        };
+        let c = load("[pose2d]\nstage = \"absent\"\n").unwrap();
+        assert_eq!(c.pose2d.runtime().max_persons, 4, "default");
+        assert_eq!(c.fusion.max_tracks, 4, "default");
+        assert!(c.activity.is_none());
+        let c = load("[pose2d]\nstage = \"absent\"\nmax_persons = 2\n[fusion]\nmax_tracks = 3\n[activity]\nmodel = \"m.postcard\"\n")
+            .unwrap();
+        assert_eq!((c.pose2d.runtime().max_persons, c.fusion.max_tracks), (2, 3));
+        assert_eq!(c.activity.unwrap().model, dir.path().join("m.postcard"), "relative to the config's folder");
+        assert_eq!(c.fusion.particles_per_joint, crate::fusion::FusionConfig::default().particles_per_joint);
+        let e = load("[pose2d]\nstage = \"absent\"\nmax_persons = 9\n").unwrap_err().to_string();
+        assert!(e.contains("a.toml") && e.contains("pose2d.max_persons = 9"), "{e}");
+        let e = load("[pose2d]\nstage = \"absent\"\n[fusion]\nmax_tracks = 0\n").unwrap_err().to_string();
+        assert!(e.contains("fusion.max_tracks = 0"), "{e}");
+        let e = load("[pose2d]\nstage = \"absent\"\ndetector_tile_px = 64\n").unwrap_err().to_string();
+        assert!(e.contains("pose2d.detector_tile_px = 64"), "{e}");
     }
 }

@@ -21,11 +21,12 @@ use hal::can::{Reason, SafetyMessage, WireState};
 use hal::frame::Frame;
 
 use crate::safety::MAX_CAMERAS;
-use crate::skeleton::{EMPTY_POSE2D, Pose2D};
+use crate::tracking::CameraPersons;
 
 use super::frameset::{FrameSet, Member};
 use super::recording::{
-    CameraInfo, FrameStamp, IncidentInfo, Manifest, MemberRecord, RecordingWriter, SetHeader, pose_record, unix_now_s,
+    CameraInfo, FrameStamp, IncidentInfo, Manifest, MemberRecord, RecordingWriter, SetHeader, persons_record,
+    unix_now_s,
 };
 use super::shared::Shared;
 
@@ -45,7 +46,7 @@ struct Slot {
     reference_ns: u64,
     skew_ns: u64,
     members: [Option<Member>; MAX_CAMERAS],
-    poses: [Pose2D; MAX_CAMERAS],
+    poses: [CameraPersons; MAX_CAMERAS],
     state: u8,
     reason: u8,
     /// Per camera: its newest frame when the set was taken (empty when frames are not kept).
@@ -78,7 +79,7 @@ impl Ring {
                 reference_ns: 0,
                 skew_ns: 0,
                 members: [None; MAX_CAMERAS],
-                poses: [EMPTY_POSE2D; MAX_CAMERAS],
+                poses: std::array::from_fn(|_| CameraPersons::empty(0)),
                 state: 0,
                 reason: 0,
                 frames: if frames { cameras.iter().map(prefaulted_frame).collect() } else { Vec::new() },
@@ -114,15 +115,15 @@ impl Ring {
         self.len = 0;
     }
 
-    /// Takes `set` with its poses, the decision and (if kept) each member camera's newest frame,
+    /// Takes `set` with its persons, the decision and (if kept) each member camera's newest frame,
     /// over the oldest set when full. Allocates nothing.
-    pub fn push(&mut self, set: &FrameSet, poses: &[Pose2D; MAX_CAMERAS], msg: &SafetyMessage, shared: &Shared) {
+    pub fn push(&mut self, set: &FrameSet, poses: &[CameraPersons; MAX_CAMERAS], msg: &SafetyMessage, shared: &Shared) {
         let cap = self.slots.len();
         let slot = &mut self.slots[self.head];
         slot.reference_ns = set.reference_ns;
         slot.skew_ns = set.skew_ns;
         slot.members = set.members;
-        slot.poses = *poses;
+        slot.poses.clone_from(poses);
         slot.state = msg.state as u8;
         slot.reason = msg.reason as u8;
         slot.frame_ok = [false; MAX_CAMERAS];
@@ -159,7 +160,8 @@ impl Ring {
                             timestamp_ns: s.frames[c].timestamp_ns,
                             sequence: s.frames[c].sequence,
                         }),
-                        pose: Some(pose_record(&s.poses[c])),
+                        persons: Some(persons_record(&s.poses[c])),
+                        dropped: s.poses[c].dropped,
                     })
                 })
                 .collect();
@@ -233,7 +235,13 @@ impl IncidentRecorder {
     }
 
     /// Records a set into the active ring.
-    pub fn record(&mut self, set: &FrameSet, poses: &[Pose2D; MAX_CAMERAS], msg: &SafetyMessage, shared: &Shared) {
+    pub fn record(
+        &mut self,
+        set: &FrameSet,
+        poses: &[CameraPersons; MAX_CAMERAS],
+        msg: &SafetyMessage,
+        shared: &Shared,
+    ) {
         self.active.push(set, poses, msg, shared);
     }
 

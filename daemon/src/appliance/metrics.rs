@@ -46,6 +46,8 @@ pub fn render(shared: &Shared, start_ns: u64) -> String {
         "# TYPE hrc_frame_set_skew_seconds gauge\nhrc_frame_set_skew_seconds {}",
         shared.last_skew_us.load(Relaxed) as f64 * 1e-6
     );
+    let _ = writeln!(s, "# TYPE hrc_persons_tracked gauge\nhrc_persons_tracked {}", shared.persons.load(Relaxed));
+    let _ = writeln!(s, "# TYPE hrc_person_doubts gauge\nhrc_person_doubts {}", shared.doubts.load(Relaxed));
     let _ = writeln!(s, "# TYPE hrc_stage_seconds gauge");
     for (stage, v) in [("pose2d", &shared.pose2d_us), ("fusion", &shared.fusion_us), ("engine", &shared.engine_us)] {
         let _ = writeln!(s, "hrc_stage_seconds{{stage=\"{stage}\"}} {}", v.load(Relaxed) as f64 * 1e-6);

@@ -2,8 +2,9 @@
 //!
 //! - one capture thread per camera ([`capture`]): V4L2 frames into a shared latest frame, their
 //!   timestamps to the pipeline, reopen on unplug;
-//! - the pipeline ([`pipeline`]): frame sets ([`frameset`]) -> 2D stage ([`stage`]) -> fusion ->
-//!   safety engine -> the published decision;
+//! - the pipeline ([`pipeline`]): frame sets ([`frameset`]) -> 2D stage ([`stage`], every person
+//!   per camera) -> tracker (one fusion and activity window per person, [`person`]) -> safety
+//!   engine -> the published decision;
 //! - the output thread ([`outputs`]), which is also the supervisor: it drives GPIO and CAN every
 //!   cycle from the published decision, and forces STOP on every output when a thread misses its
 //!   deadline, dies, or an output fails;
@@ -20,6 +21,7 @@ pub mod incident;
 pub mod metrics;
 pub mod notify;
 pub mod outputs;
+pub mod person;
 pub mod pipeline;
 pub mod realtime;
 pub mod recording;

@@ -1,7 +1,9 @@
-//! The pipeline thread: frame events -> frame sets -> 2D stage -> fusion -> safety engine ->
-//! published decision. It decides on every new set and, when no set comes, at least once a frame
-//! period with the health it sees (so a dead camera reaches the engine as `camera_stale`). After
-//! start-up it allocates nothing.
+//! The pipeline thread: frame events -> frame sets -> 2D stage (every person per camera) ->
+//! tracker (cross-view association, one particle filter and one activity window per person) ->
+//! safety engine (the most restrictive over all persons, plus the tracker's doubts: a person it
+//! cannot account for near the robot stops it) -> published decision. It decides on every new set
+//! and, when no set comes, at least once a frame period with the health it sees (so a dead camera
+//! reaches the engine as `camera_stale`). After start-up it allocates nothing.
 
 use std::sync::Arc;
 use std::sync::atomic::Ordering::Relaxed;
@@ -11,15 +13,15 @@ use std::time::{Duration, Instant};
 use hal::can::WireState;
 use hal::clock::kernel_monotonic_ns;
 
-use crate::fusion::{Fusion, ParticleFilter};
 use crate::safety::{
-    ActivityEstimate, CameraHealth, DecisionInput, Engine, MAX_CAMERAS, PersonInput, RobotState, StageHealth,
+    CameraHealth, Cause, Decision, DecisionInput, Engine, Fault, MAX_CAMERAS, PersonInput, RobotState, StageHealth,
 };
-use crate::skeleton::{EMPTY_POSE2D, Pose2D, Pose3D};
+use crate::tracking::{CameraPersons, MAX_TRACKS, Tracker, doubt_fault};
 
 use super::capture::FrameEvent;
 use super::frameset::Assembler;
 use super::incident::IncidentRecorder;
+use super::person::PersonState;
 use super::shared::{DeathFlag, Shared};
 use super::stage::Pose2dStage;
 use super::wire;
@@ -32,8 +34,10 @@ pub struct Pipeline {
     pub rx: Receiver<FrameEvent>,
     /// The 2D stage.
     pub stage: Box<dyn Pose2dStage>,
-    /// Fusion and, per appliance camera, its rig index (absent without a calibration).
-    pub fusion: Option<(ParticleFilter, [usize; MAX_CAMERAS])>,
+    /// The tracker (fusion per person) and, per appliance camera, its rig index (absent without
+    /// a calibration).
+    /// a calibration). Boxed: a pool of filters and activity windows is a few hundred KiB.
+    pub tracker: Option<(Box<Tracker<PersonState>>, [usize; MAX_CAMERAS])>,
     /// The safety engine.
     pub engine: Engine,
     /// Capture rate, Hz.
@@ -67,15 +71,19 @@ pub struct Running {
     n: usize,
     period: Duration,
     assembler: Assembler,
-    poses: [Pose2D; MAX_CAMERAS],
-    person: PersonInput,
-    have_person: bool,
+    /// Per appliance camera: the 2D stage's persons.
+    poses: [CameraPersons; MAX_CAMERAS],
+    /// Per rig camera: what the tracker is given.
+    rig_frame: Vec<CameraPersons>,
+    persons: heapless::Vec<PersonInput, MAX_TRACKS>,
+    doubt: Option<Fault>,
     pose2d_over: bool,
     fusion_over: bool,
     latency_ms: f64,
     last_decision: Instant,
     last_state: crate::safety::State,
     last_cause: Option<&'static str>,
+    decision: Option<Decision>,
     stale_ns: u64,
 }
 
@@ -96,19 +104,22 @@ impl Pipeline {
     pub fn start(self) -> Running {
         let n = self.shared.cameras.len();
         let stale_ns = (self.engine.config().faults.camera_stale_ms * 1e6) as u64;
+        let rig_cameras = self.tracker.as_ref().map_or(0, |(t, _)| t.rig_cameras());
         Running {
             n,
             period: Duration::from_nanos(1_000_000_000 / u64::from(self.fps)),
             assembler: Assembler::new(n, self.tolerance_ns),
-            poses: [EMPTY_POSE2D; MAX_CAMERAS],
-            person: PersonInput { id: 0, pose: Pose3D::empty(0), activity: ActivityEstimate::UNKNOWN },
-            have_person: false,
+            poses: std::array::from_fn(|_| CameraPersons::empty(0)),
+            rig_frame: vec![CameraPersons::empty(0); rig_cameras],
+            persons: heapless::Vec::new(),
+            doubt: None,
             pose2d_over: false,
             fusion_over: false,
             latency_ms: 0.0,
             last_decision: Instant::now(),
             last_state: crate::safety::State::Stop,
             last_cause: None,
+            decision: None,
             stale_ns,
             p: self,
         }
@@ -116,6 +127,16 @@ impl Pipeline {
 }
 
 impl Running {
+    /// The tracker, if a calibration was given (its tracks: who is where).
+    pub fn tracker(&self) -> Option<&Tracker<PersonState>> {
+        self.p.tracker.as_ref().map(|(t, _)| &**t)
+    }
+
+    /// The engine's last decision (its cause names the person).
+    pub fn decision(&self) -> Option<&Decision> {
+        self.decision.as_ref()
+    }
+
     /// The incident recorder, if any.
     pub fn incident(&self) -> Option<&IncidentRecorder> {
         self.p.incident.as_ref()
@@ -145,17 +166,22 @@ impl Running {
             self.p.stage.detect(set, shared, &mut self.poses);
             let pose2d_us = us(t0);
             let t1 = Instant::now();
-            if let Some((pf, rig_idx)) = &mut self.p.fusion {
-                // Oldest first: the filter cannot go back in time.
-                let mut order: [usize; MAX_CAMERAS] = std::array::from_fn(|i| i);
-                order[..n].sort_unstable_by_key(|&c| set.members[c].map_or(u64::MAX, |m| m.timestamp_ns));
-                for &c in &order[..n] {
-                    if let Some(m) = set.members[c] {
-                        pf.update(rig_idx[c], m.timestamp_ns, &self.poses[c]);
+            if let Some((tracker, rig_idx)) = &mut self.p.tracker {
+                // Rig cameras not in this set still get an entry at the set's time (nobody seen),
+                // so their filters neither go back in time nor keep a stale view.
+                for f in self.rig_frame.iter_mut() {
+                    f.reset(set.reference_ns);
+                }
+                for (c, &r) in rig_idx.iter().enumerate().take(n) {
+                    if set.members[c].is_some() {
+                        self.rig_frame[r].clone_from(&self.poses[c]);
                     }
                 }
-                self.person.pose = pf.estimate();
-                self.have_person = self.person.pose.joints.iter().any(Option::is_some);
+                let report = tracker.update(&self.rig_frame);
+                self.doubt = doubt_fault(self.p.engine.config(), report);
+                shared.doubts.store(report.doubts.len() as u64, Relaxed);
+                tracker.persons(&mut self.persons);
+                shared.persons.store(self.persons.len() as u64, Relaxed);
             }
             let fusion_us = us(t1);
             self.pose2d_over = pose2d_us > self.p.pose2d_budget_us;
@@ -179,7 +205,7 @@ impl Running {
             fusion_overrun: self.fusion_over,
             activity_overrun: false,
             model_present: self.p.stage.present(),
-            calibration_present: self.p.fusion.is_some(),
+            calibration_present: self.p.tracker.is_some(),
             clock_monotonic: true,
             pipeline_latency_ms: self.latency_ms,
         };
@@ -190,15 +216,15 @@ impl Running {
             h.usable = cam.connected.load(Relaxed) && now.saturating_sub(last) <= self.stale_ns;
         }
         let t2 = Instant::now();
-        let persons = if self.have_person { std::slice::from_ref(&self.person) } else { &[] };
         let input = DecisionInput {
             timestamp_ns: now,
-            persons,
+            persons: &self.persons,
             health: &health,
             robot: RobotState::default(),
             manual_reset: false,
         };
-        let d = self.p.engine.decide(&input);
+        let d = self.p.engine.decide_with(&input, self.doubt);
+        self.decision = Some(d);
         shared.engine_us.store(us(t2), Relaxed);
         if d.state != self.last_state || d.cause.map(|c| c.kind()) != self.last_cause {
             // Transitions only (rare): the text allocates, the steady state does not.
@@ -207,7 +233,14 @@ impl Running {
             self.last_state = d.state;
             self.last_cause = d.cause.map(|c| c.kind());
         }
-        let msg = wire::message(&d, None);
+        // The activity on the bus is that of the person the cause names, if any.
+        let named = match d.cause {
+            Some(
+                Cause::Separation { person_id, .. } | Cause::Zone { person_id, .. } | Cause::Rule { person_id, .. },
+            ) => self.persons.iter().find(|p| p.id == person_id).map(|p| p.activity.class),
+            _ => None,
+        };
+        let msg = wire::message(&d, named);
         shared.decision.store(&msg);
         if let Some(inc) = &mut self.p.incident {
             if let Some(set) = &set {

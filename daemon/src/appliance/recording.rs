@@ -13,6 +13,8 @@
 //! A segment starts with the 8 bytes `HRCSEG01`, then one record per frame set: a little-endian
 //! `u32` header length, the header ([`SetHeader`], postcard), then for each camera whose member
 //! has a frame (`MemberRecord::frame`), that camera's `width * height * 3` bytes of packed RGB24.
+//! A member holds every person the 2D stage reported in that camera (version 2; version 1 held
+//! one pose per camera and is still read, as a list of at most one person).
 //!
 //! Crash safety: every file is written as `<name>.tmp`, fsynced, renamed, and the directory fsynced,
 //! so a file that has its final name is complete. A crash loses at most the segment being written
@@ -27,11 +29,14 @@ use hal::frame::Frame;
 use serde::{Deserialize, Serialize};
 
 use crate::skeleton::{Keypoint2D, Pose2D};
+use crate::tracking::CameraPersons;
 
 /// `manifest.json`'s `format`.
 pub const FORMAT: &str = "hrc-guard-recording";
-/// The format version this build writes and reads.
-pub const VERSION: u32 = 1;
+/// The format version this build writes.
+pub const VERSION: u32 = 2;
+/// The oldest version this build reads (1: one pose per camera).
+pub const OLDEST_VERSION: u32 = 1;
 /// First bytes of a segment.
 pub const SEGMENT_MAGIC: &[u8; 8] = b"HRCSEG01";
 /// A set header larger than this is corrupt (4 cameras with poses take about 2 KiB).
@@ -116,6 +121,9 @@ pub fn unix_now_s() -> u64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs())
 }
 
+/// One stored pose: per joint (x px, y px, confidence), in DESIGN.md's joint order.
+pub type PoseRecord = Vec<Option<(f64, f64, f64)>>;
+
 /// One camera's member of a set.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MemberRecord {
@@ -127,8 +135,67 @@ pub struct MemberRecord {
     /// camera's newest frame when the set was taken, which can be one frame newer than the member
     /// (the capture threads keep only the newest frame).
     pub frame: Option<FrameStamp>,
-    /// The 2D detection: per joint (x px, y px, confidence), if the stage produced one.
-    pub pose: Option<Vec<Option<(f64, f64, f64)>>>,
+    /// Every person the 2D stage reported in this camera (unlabelled, any order), if the
+    /// recording keeps detections.
+    pub persons: Option<Vec<PoseRecord>>,
+    /// Persons the stage found beyond its maximum and did not report.
+    pub dropped: u8,
+}
+
+impl MemberRecord {
+    /// The stored persons as the tracker takes them (at the member's timestamp); more than a
+    /// camera reports are counted as dropped.
+    pub fn camera_persons(&self) -> CameraPersons {
+        let mut cp = CameraPersons::empty(self.timestamp_ns);
+        for p in self.persons.iter().flatten() {
+            cp.push(pose_from_record(p));
+        }
+        cp.dropped = cp.dropped.saturating_add(self.dropped);
+        cp
+    }
+}
+
+/// A camera's persons as stored.
+pub fn persons_record(cp: &CameraPersons) -> Vec<PoseRecord> {
+    cp.persons.iter().map(pose_record).collect()
+}
+
+/// Version 1's member: one pose per camera.
+#[derive(Debug, Clone, Deserialize)]
+struct MemberRecordV1 {
+    timestamp_ns: u64,
+    sequence: u64,
+    frame: Option<FrameStamp>,
+    pose: Option<PoseRecord>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+struct SetHeaderV1 {
+    reference_ns: u64,
+    skew_ns: u64,
+    state: Option<u8>,
+    reason: Option<u8>,
+    members: Vec<Option<MemberRecordV1>>,
+}
+
+impl From<SetHeaderV1> for SetHeader {
+    fn from(h: SetHeaderV1) -> SetHeader {
+        let members = h
+            .members
+            .into_iter()
+            .map(|m| {
+                m.map(|m| MemberRecord {
+                    timestamp_ns: m.timestamp_ns,
+                    sequence: m.sequence,
+                    frame: m.frame,
+                    // Version 1 stored an empty pose for "nobody": that is no person.
+                    persons: m.pose.map(|p| if p.iter().any(Option::is_some) { vec![p] } else { Vec::new() }),
+                    dropped: 0,
+                })
+            })
+            .collect();
+        SetHeader { reference_ns: h.reference_ns, skew_ns: h.skew_ns, state: h.state, reason: h.reason, members }
+    }
 }
 
 /// A stored frame's own timestamp and sequence number.
@@ -156,7 +223,7 @@ pub struct SetHeader {
 }
 
 /// A pose as stored.
-pub fn pose_record(p: &Pose2D) -> Vec<Option<(f64, f64, f64)>> {
+pub fn pose_record(p: &Pose2D) -> PoseRecord {
     p.iter().map(|k| k.map(|k| (k.x_px, k.y_px, k.confidence))).collect()
 }
 
@@ -407,11 +474,11 @@ impl RecordingReader {
         let text = std::fs::read(&mpath).map_err(io(&mpath, "read"))?;
         let manifest: Manifest = serde_json::from_slice(&text)
             .map_err(|e| RecordingError::Format { path: mpath.clone(), what: e.to_string() })?;
-        if manifest.format != FORMAT || manifest.version != VERSION {
+        if manifest.format != FORMAT || !(OLDEST_VERSION..=VERSION).contains(&manifest.version) {
             return Err(RecordingError::Format {
                 path: mpath,
                 what: format!(
-                    "format {} version {}: this build reads {FORMAT} version {VERSION}",
+                    "format {} version {}: this build reads {FORMAT} versions {OLDEST_VERSION} to {VERSION}",
                     manifest.format, manifest.version
                 ),
             });
@@ -482,7 +549,12 @@ impl RecordingReader {
                 }
                 let mut hb = vec![0u8; len as usize];
                 r.read_exact(&mut hb).map_err(|e| bad(format!("truncated header ({e})")))?;
-                let header: SetHeader = postcard::from_bytes(&hb).map_err(|e| bad(format!("header: {e}")))?;
+                let header: SetHeader = if self.manifest.version == 1 {
+                    postcard::from_bytes::<SetHeaderV1>(&hb).map(SetHeader::from)
+                } else {
+                    postcard::from_bytes(&hb)
+                }
+                .map_err(|e| bad(format!("header: {e}")))?;
                 if header.members.len() != self.manifest.cameras.len() {
                     return Err(bad(format!(
                         "{} members, the manifest has {} cameras",
@@ -534,12 +606,17 @@ mod tests {
         ]
     }
 
+    fn person(x: f64) -> Pose2D {
+        std::array::from_fn(|j| (j % 4 != 0).then_some(Keypoint2D { x_px: x + j as f64, y_px: 2.0, confidence: 0.5 }))
+    }
+
     fn header(i: u64, frame_b: bool) -> SetHeader {
         let m = |ts: u64, fr: bool| MemberRecord {
             timestamp_ns: ts,
             sequence: i,
             frame: fr.then_some(FrameStamp { timestamp_ns: ts + 1, sequence: i + 1 }),
-            pose: Some(pose_record(&crate::skeleton::EMPTY_POSE2D)),
+            persons: Some(vec![pose_record(&person(i as f64)); (i % 3) as usize]),
+            dropped: (i % 2) as u8,
         };
         SetHeader {
             reference_ns: i * 100,
@@ -612,5 +689,58 @@ mod tests {
         let mut w = RecordingWriter::create(&dir.path().join("ok"), m(), 1).unwrap();
         let bad_set = SetHeader { members: vec![None], ..header(0, false) };
         assert!(w.write_set(&bad_set, &[None]).unwrap_err().to_string().contains("1 members for 2 cameras"));
+    }
+
+    #[test]
+    fn a_version_1_recording_reads_as_one_person_per_camera() {
+        #[derive(Serialize)]
+        struct M1 {
+            timestamp_ns: u64,
+            sequence: u64,
+            frame: Option<FrameStamp>,
+            pose: Option<PoseRecord>,
+        }
+        #[derive(Serialize)]
+        struct H1 {
+            reference_ns: u64,
+            skew_ns: u64,
+            state: Option<u8>,
+            reason: Option<u8>,
+            members: Vec<Option<M1>>,
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let rec = dir.path().join("v1");
+        std::fs::create_dir(&rec).unwrap();
+        let mut m = Manifest::new("record", 15, false, "recorded", cams());
+        m.version = 1;
+        m.sets = Some(1);
+        std::fs::write(rec.join("manifest.json"), serde_json::to_vec(&m).unwrap()).unwrap();
+        let p = pose_record(&person(1.0));
+        let empty = pose_record(&crate::skeleton::EMPTY_POSE2D);
+        let h = H1 {
+            reference_ns: 5,
+            skew_ns: 0,
+            state: None,
+            reason: None,
+            members: vec![
+                Some(M1 { timestamp_ns: 5, sequence: 0, frame: None, pose: Some(p.clone()) }),
+                Some(M1 { timestamp_ns: 6, sequence: 0, frame: None, pose: Some(empty) }),
+            ],
+        };
+        let hb = postcard::to_allocvec(&h).unwrap();
+        let mut seg = SEGMENT_MAGIC.to_vec();
+        seg.extend_from_slice(&(hb.len() as u32).to_le_bytes());
+        seg.extend_from_slice(&hb);
+        std::fs::write(rec.join("seg-000000.hrcs"), seg).unwrap();
+        let sets = RecordingReader::open(&rec).unwrap().read_all().unwrap();
+        let members = &sets[0].header.members;
+        assert_eq!(members[0].as_ref().unwrap().persons, Some(vec![p]));
+        assert_eq!(members[1].as_ref().unwrap().persons, Some(vec![]), "an empty v1 pose is nobody");
+        let cp = members[0].as_ref().unwrap().camera_persons();
+        assert_eq!((cp.timestamp_ns, cp.persons.len(), cp.dropped), (5, 1, 0));
+        m.version = 3;
+        std::fs::write(rec.join("manifest.json"), serde_json::to_vec(&m).unwrap()).unwrap();
+        let e = RecordingReader::open(&rec).unwrap_err().to_string();
+        assert!(e.contains("version 3") && e.contains("versions 1 to 2"), "{e}");
     }
 }

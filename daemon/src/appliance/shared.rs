@@ -108,6 +108,10 @@ pub struct Shared {
     pub fusion_us: AtomicU64,
     /// Last engine time, µs.
     pub engine_us: AtomicU64,
+    /// Persons tracked after the last set.
+    pub persons: AtomicU64,
+    /// The tracker's doubts in the last set (persons it could not account for).
+    pub doubts: AtomicU64,
     /// The newest frame-set reference time behind the published decision, ns.
     pub decision_frame_ns: AtomicU64,
     /// The engine's decision.
@@ -161,6 +165,8 @@ impl Shared {
             pose2d_us: AtomicU64::new(0),
             fusion_us: AtomicU64::new(0),
             engine_us: AtomicU64::new(0),
+            persons: AtomicU64::new(0),
+            doubts: AtomicU64::new(0),
             decision_frame_ns: AtomicU64::new(0),
             decision: PublishedDecision::default(),
             output: PublishedDecision::default(),

@@ -1,12 +1,15 @@
-//! The 2D stage seam: per frame set, one 2D pose per camera. Three implementations:
+//! The 2D stage seam: per frame set, every person each camera sees ([`CameraPersons`]: unlabelled
+//! 15-joint poses, bounded, with a count of those over the maximum). Three implementations:
 //!
-//! - [`BlazePose`]: the real detector (issue 4's `pose2d`), one estimator per camera, on each
-//!   member's newest frame, tracking the ROI from frame to frame. An inference error ends it:
-//!   it reports itself absent from then on, and the engine holds STOP (model_missing).
+//! - [`BlazePose`]: the real detector (issue 4's `pose2d`, issue 8's multi-person schedule), one
+//!   estimator per camera, on each member's newest frame, tracking each person's ROI from frame
+//!   to frame. An inference error ends it: it reports itself absent from then on, and the engine
+//!   holds STOP (model_missing).
 //! - [`Absent`]: no 2D model is installed. It reports itself absent, the engine sees
 //!   `model_present = false` (fault `model_missing`) and every output holds STOP.
 //! - [`Recorded`]: replays recorded per-camera 2D detections (OpenPose JSON, e.g. a field
-//!   recording) onto the live frame sets, forward then backward so the motion stays continuous.
+//!   recording), every person in each file, onto the live frame sets, forward then backward so the
+//!   motion stays continuous.
 //!   It exercises everything downstream of the detector (sets, fusion, engine, outputs, faults)
 //!   on real detector output while the cameras run live. It does not look at the pixels and says
 //!   so in the logs and metrics: it is for commissioning and tests, not for guarding people.
@@ -19,9 +22,9 @@ use hal::frame::Frame;
 
 use crate::eval::real::Recording;
 use crate::io::openpose;
-use crate::pose2d::{Mode, PoseEstimator};
+use crate::pose2d::multi::MultiPoseEstimator;
 use crate::safety::MAX_CAMERAS;
-use crate::skeleton::{EMPTY_POSE2D, Pose2D};
+use crate::tracking::CameraPersons;
 
 use super::frameset::FrameSet;
 use super::shared::Shared;
@@ -32,9 +35,17 @@ pub trait Pose2dStage: Send {
     fn name(&self) -> &'static str;
     /// Whether a real detector is loaded (false: the engine holds STOP).
     fn present(&self) -> bool;
-    /// Fills `out[c]` with camera `c`'s pose for the set's members (others left empty). May read
-    /// the cameras' latest frames from `shared`. Must not allocate.
-    fn detect(&mut self, set: &FrameSet, shared: &Shared, out: &mut [Pose2D; MAX_CAMERAS]);
+    /// Fills `out[c]` with camera `c`'s persons for the set's members, stamped with the member's
+    /// timestamp (others: reset, no person). May read the cameras' latest frames from `shared`.
+    /// Must not allocate.
+    fn detect(&mut self, set: &FrameSet, shared: &Shared, out: &mut [CameraPersons; MAX_CAMERAS]);
+}
+
+/// Resets every camera's list: members at their timestamps, the others at 0.
+fn reset_all(set: &FrameSet, out: &mut [CameraPersons; MAX_CAMERAS]) {
+    for (c, o) in out.iter_mut().enumerate() {
+        o.reset(set.members[c].map_or(0, |m| m.timestamp_ns));
+    }
 }
 
 /// No 2D stage installed.
@@ -48,16 +59,16 @@ impl Pose2dStage for Absent {
     fn present(&self) -> bool {
         false
     }
-    fn detect(&mut self, _set: &FrameSet, _shared: &Shared, out: &mut [Pose2D; MAX_CAMERAS]) {
-        out.fill(EMPTY_POSE2D);
+    fn detect(&mut self, set: &FrameSet, _shared: &Shared, out: &mut [CameraPersons; MAX_CAMERAS]) {
+        reset_all(set, out);
     }
 }
 
-/// Recorded detections replayed onto live frame sets.
+/// Recorded detections replayed onto live frame sets: every person of each recorded file.
 #[derive(Debug)]
 pub struct Recorded {
-    /// `poses[f][c]`: appliance camera `c`'s pose at recorded frame `f`.
-    poses: Vec<[Pose2D; MAX_CAMERAS]>,
+    /// `frames[f][c]`: appliance camera `c`'s persons at recorded frame `f`.
+    frames: Vec<[CameraPersons; MAX_CAMERAS]>,
     next: usize,
     forward: bool,
 }
@@ -67,6 +78,7 @@ impl Recorded {
     pub fn load(dir: &Path, rig: &calibration::rig::Rig, camera_names: &[String]) -> Result<Recorded> {
         let cams =
             openpose::read_cameras(dir, None).with_context(|| format!("{}: recorded detections", dir.display()))?;
+        // The frame numbers and the rig mapping as the recording evaluation has them.
         let rec = Recording::align(rig, &cams, dir)?;
         let mut map = [None; MAX_CAMERAS];
         for (c, name) in camera_names.iter().enumerate() {
@@ -76,15 +88,26 @@ impl Recorded {
                 anyhow::bail!("camera {name}: no recorded detections for it in {}", dir.display());
             }
         }
-        let poses: Vec<[Pose2D; MAX_CAMERAS]> = rec
-            .poses
+        let frames: Vec<[CameraPersons; MAX_CAMERAS]> = rec
+            .frame_numbers
             .iter()
-            .map(|frame| std::array::from_fn(|c| map[c].and_then(|k| frame.get(k).copied()).unwrap_or(EMPTY_POSE2D)))
+            .map(|n| {
+                std::array::from_fn(|c| {
+                    let mut cp = CameraPersons::empty(0);
+                    let people = map[c].and_then(|k| cams[k].frames.iter().find(|f| f.frame == *n));
+                    for p in people.iter().flat_map(|f| &f.people) {
+                        if p.iter().any(Option::is_some) {
+                            cp.push(*p);
+                        }
+                    }
+                    cp
+                })
+            })
             .collect();
-        if poses.len() < 2 {
+        if frames.len() < 2 {
             anyhow::bail!("{}: fewer than 2 recorded frames", dir.display());
         }
-        Ok(Recorded { poses, next: 0, forward: true })
+        Ok(Recorded { frames, next: 0, forward: true })
     }
 }
 
@@ -95,22 +118,26 @@ impl Pose2dStage for Recorded {
     fn present(&self) -> bool {
         true
     }
-    fn detect(&mut self, set: &FrameSet, _shared: &Shared, out: &mut [Pose2D; MAX_CAMERAS]) {
-        let frame = &self.poses[self.next];
+    fn detect(&mut self, set: &FrameSet, _shared: &Shared, out: &mut [CameraPersons; MAX_CAMERAS]) {
+        reset_all(set, out);
+        let frame = &self.frames[self.next];
         for (c, o) in out.iter_mut().enumerate() {
-            *o = if set.members[c].is_some() { frame[c] } else { EMPTY_POSE2D };
+            if set.members[c].is_some() {
+                o.persons.clone_from(&frame[c].persons);
+                o.dropped = frame[c].dropped;
+            }
         }
-        if self.forward && self.next + 1 == self.poses.len() || !self.forward && self.next == 0 {
+        if self.forward && self.next + 1 == self.frames.len() || !self.forward && self.next == 0 {
             self.forward = !self.forward;
         }
         self.next = if self.forward { self.next + 1 } else { self.next - 1 };
     }
 }
 
-/// BlazePose on the live frames: one estimator (its own ONNX Runtime sessions and ROI tracking)
-/// and one frame buffer per camera, all made at start-up.
+/// BlazePose on the live frames: one multi-person estimator (its own ONNX Runtime sessions, ROI
+/// tracking per person, detector schedule) and one frame buffer per camera, all made at start-up.
 pub struct BlazePose {
-    estimators: Vec<PoseEstimator>,
+    estimators: Vec<MultiPoseEstimator>,
     frames: Vec<Frame>,
     failed: bool,
 }
@@ -122,7 +149,8 @@ impl std::fmt::Debug for BlazePose {
 }
 
 impl BlazePose {
-    /// Loads the models once per camera; `width` x `height` is the capture size.
+    /// Loads the models once per camera; `width` x `height` is the capture size; up to
+    /// `cfg.max_persons` persons per camera get a landmark run each.
     pub fn load(
         cfg: &crate::pose2d::runtime::Pose2dConfig,
         cameras: usize,
@@ -131,7 +159,8 @@ impl BlazePose {
     ) -> Result<BlazePose> {
         let mut estimators = Vec::with_capacity(cameras);
         for c in 0..cameras {
-            estimators.push(PoseEstimator::new(cfg).with_context(|| format!("2D stage: BlazePose for camera {c}"))?);
+            estimators
+                .push(MultiPoseEstimator::new(cfg).with_context(|| format!("2D stage: BlazePose for camera {c}"))?);
         }
         Ok(BlazePose { estimators, frames: (0..cameras).map(|_| Frame::new(width, height)).collect(), failed: false })
     }
@@ -144,15 +173,13 @@ impl Pose2dStage for BlazePose {
     fn present(&self) -> bool {
         !self.failed
     }
-    fn detect(&mut self, set: &FrameSet, shared: &Shared, out: &mut [Pose2D; MAX_CAMERAS]) {
-        out.fill(EMPTY_POSE2D);
+    fn detect(&mut self, set: &FrameSet, shared: &Shared, out: &mut [CameraPersons; MAX_CAMERAS]) {
+        reset_all(set, out);
         if self.failed {
             return;
         }
         for c in 0..self.estimators.len().min(shared.cameras.len()) {
-            if set.members[c].is_none() {
-                continue;
-            }
+            let Some(member) = set.members[c] else { continue };
             // Copy out under the lock (same size: no allocation) so capture is never held up by
             // inference.
             {
@@ -165,16 +192,14 @@ impl Pose2dStage for BlazePose {
                 buf.timestamp_ns = latest.timestamp_ns;
                 buf.sequence = latest.sequence;
             }
-            match self.estimators[c].estimate(&self.frames[c], Mode::Tracking) {
-                Ok(Some(person)) => out[c] = person.pose2d(),
-                Ok(None) => {}
-                Err(e) => {
-                    tracing::error!("2D stage: BlazePose failed on camera {c}: {e}; holding STOP (model_missing)");
-                    self.failed = true;
-                    out.fill(EMPTY_POSE2D);
-                    return;
-                }
+            let est = &mut self.estimators[c];
+            if let Err(e) = est.estimate(&self.frames[c]) {
+                tracing::error!("2D stage: BlazePose failed on camera {c}: {e}; holding STOP (model_missing)");
+                self.failed = true;
+                reset_all(set, out);
+                return;
             }
+            est.write_into(member.timestamp_ns, &mut out[c]);
         }
     }
 }

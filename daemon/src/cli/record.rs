@@ -21,12 +21,12 @@ use hal::frame::Frame;
 use crate::appliance::capture;
 use crate::appliance::frameset::{Assembler, FrameSet, Member};
 use crate::appliance::recording::{
-    CameraInfo, FrameStamp, Manifest, MemberRecord, RecordingWriter, SetHeader, pose_record,
+    CameraInfo, FrameStamp, Manifest, MemberRecord, RecordingWriter, SetHeader, persons_record,
 };
 use crate::appliance::shared::Shared;
 use crate::appliance::stage::Pose2dStage;
 use crate::safety::MAX_CAMERAS;
-use crate::skeleton::{EMPTY_POSE2D, Pose2D};
+use crate::tracking::CameraPersons;
 
 /// Options of `record`.
 #[derive(Debug, Args)]
@@ -137,7 +137,7 @@ pub fn run(a: RecordArgs) -> Result<()> {
     let n = cams.len();
     let tolerance_ns = (cfg.capture.frame_set_tolerance_ms * 1e6) as u64;
     let mut assembler = Assembler::new(n, tolerance_ns);
-    let mut poses: [Pose2D; MAX_CAMERAS] = [EMPTY_POSE2D; MAX_CAMERAS];
+    let mut poses: [CameraPersons; MAX_CAMERAS] = std::array::from_fn(|_| CameraPersons::empty(0));
     let mut copies: Vec<Frame> = writer.manifest().cameras.iter().map(|c| Frame::new(c.width, c.height)).collect();
     let mut decoded: Vec<Frame> = writer.manifest().cameras.iter().map(|c| Frame::new(c.width, c.height)).collect();
     let bar = match (a.max_sets, a.duration_s) {
@@ -233,7 +233,8 @@ pub fn run(a: RecordArgs) -> Result<()> {
                     sequence: u64::from(m.slot),
                     frame: have[c]
                         .then_some(FrameStamp { timestamp_ns: copies[c].timestamp_ns, sequence: copies[c].sequence }),
-                    pose: detections.then(|| pose_record(&poses[c])),
+                    persons: detections.then(|| persons_record(&poses[c])),
+                    dropped: if detections { poses[c].dropped } else { 0 },
                 })
             })
             .collect();

@@ -9,16 +9,22 @@ use std::time::Duration;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 
+use crate::activity::model::ModelFile;
 use crate::appliance::incident::{IncidentRecorder, IncidentSettings};
 use crate::appliance::outputs::Outputs;
+use crate::appliance::person::{PersonState, check_activity_rate};
 use crate::appliance::pipeline::Pipeline;
 use crate::appliance::recording::{CameraInfo, Manifest};
 use crate::appliance::shared::Shared;
 use crate::appliance::stage::{Absent, BlazePose, Pose2dStage, Recorded};
 use crate::appliance::{ApplianceConfig, capture, metrics, notify::Notifier};
-use crate::fusion::{FusionConfig, ParticleFilter};
+use crate::fusion::FusionConfig;
 use crate::safety::config::GpioMode;
 use crate::safety::{Engine, MAX_CAMERAS, SafetyConfig};
+use crate::tracking::{Tracker, TrackerConfig};
+
+/// The pipeline thread's stack: its per-cycle state is a few hundred KiB of fixed arrays.
+pub const PIPELINE_STACK_BYTES: usize = 16 << 20;
 
 /// Square-wave rate of a toggling stop line when the config gives none, Hz.
 pub const DEFAULT_TOGGLE_HZ: f64 = 10.0;
@@ -126,11 +132,13 @@ pub fn load_stage(
             Box::new(Recorded::load(dir, rig.context("pose2d.calibration")?, names)?)
         }
         "blazepose" => {
-            let pcfg = crate::pose2d::runtime::Pose2dConfig {
-                onnxruntime: cfg.pose2d.onnxruntime.clone(),
-                models_dir: cfg.pose2d.models_dir.clone(),
-                ..Default::default()
-            };
+            let pcfg = cfg.pose2d.runtime();
+            tracing::info!(
+                max_persons = pcfg.max_persons,
+                detect_every_frames = pcfg.detect_every_frames,
+                detector_tile_px = pcfg.detector_tile_px,
+                "2D stage: BlazePose, every person per camera (one landmark run each)"
+            );
             Box::new(BlazePose::load(&pcfg, names.len(), cfg.capture.width, cfg.capture.height)?)
         }
         _ => {
@@ -140,28 +148,59 @@ pub fn load_stage(
     })
 }
 
+/// The per-person slots' activity model, if configured and usable at the capture rate: the model
+/// and every how many poses it is fed.
+pub fn load_activity(cfg: &ApplianceConfig) -> Result<Option<(ModelFile, u32)>> {
+    let Some(a) = &cfg.activity else {
+        tracing::warn!(
+            "activity: no [activity] model configured: every person's activity is unknown (base separation)"
+        );
+        return Ok(None);
+    };
+    let model = ModelFile::load(&a.model).with_context(|| format!("activity.model = {}", a.model.display()))?;
+    let every = check_activity_rate(&model, cfg.capture.fps)
+        .map_err(|e| anyhow::anyhow!("activity.model = {}: {e}", a.model.display()))?;
+    tracing::info!(model = %a.model.display(), every, "activity: one window per tracked person");
+    Ok(Some((model, every)))
+}
+
+/// The tracker for `rig` (every person: association, one particle filter and one activity
+/// window each, all made here) and each appliance camera's rig index.
+pub fn build_tracker(
+    cfg: &ApplianceConfig,
+    rig: &calibration::rig::Rig,
+    names: &[String],
+) -> Result<(Box<Tracker<PersonState>>, [usize; MAX_CAMERAS])> {
+    let mut idx = [0usize; MAX_CAMERAS];
+    for (i, n) in names.iter().enumerate() {
+        idx[i] = rig.index_of_loose(n).with_context(|| format!("camera {n}: not in the calibration"))?;
+    }
+    // Live cameras are not synchronised: a frame up to the set tolerance plus one frame period
+    // older than the filter's time is still applied (at the filter's time), not dropped.
+    let window_ms = cfg.capture.frame_set_tolerance_ms + 1000.0 / f64::from(cfg.capture.fps);
+    let fc = FusionConfig {
+        particles_per_joint: cfg.fusion.particles_per_joint,
+        observation_window_ms: window_ms.max(FusionConfig::default().observation_window_ms),
+        ..FusionConfig::default()
+    };
+    let tc = TrackerConfig { max_tracks: cfg.fusion.max_tracks, ..TrackerConfig::default() };
+    let activity = load_activity(cfg)?;
+    let tracker = Tracker::new(rig, tc, fc, || match &activity {
+        Some((m, every)) => PersonState::with_model(m, *every),
+        None => PersonState::without_activity(),
+    })
+    .context("tracker")?;
+    Ok((Box::new(tracker), idx))
+}
+
 /// Runs the daemon.
 pub fn run(a: RunArgs) -> Result<()> {
     let (cfg, safety, cams) = load_configs(&a.config)?;
     let names: Vec<String> = cams.iter().map(|c| c.0.clone()).collect();
     let rig = load_rig(&cfg)?;
     let stage = load_stage(&cfg, rig.as_ref(), &names)?;
-    let fusion = match &rig {
-        Some(rig) => {
-            let mut idx = [0usize; MAX_CAMERAS];
-            for (i, n) in names.iter().enumerate() {
-                idx[i] = rig.index_of_loose(n).with_context(|| format!("camera {n}: not in the calibration"))?;
-            }
-            // Live cameras are not synchronised: a frame up to the set tolerance plus one frame period
-            // older than the filter's time is still applied (at the filter's time), not dropped.
-            let window_ms = cfg.capture.frame_set_tolerance_ms + 1000.0 / f64::from(cfg.capture.fps);
-            let fc = FusionConfig {
-                particles_per_joint: cfg.fusion.particles_per_joint,
-                observation_window_ms: window_ms.max(FusionConfig::default().observation_window_ms),
-                ..FusionConfig::default()
-            };
-            Some((ParticleFilter::new(rig, fc), idx))
-        }
+    let tracker = match &rig {
+        Some(rig) => Some(build_tracker(&cfg, rig, &names)?),
         None => None,
     };
 
@@ -241,7 +280,7 @@ pub fn run(a: RunArgs) -> Result<()> {
         shared: Arc::clone(&shared),
         rx,
         stage,
-        fusion,
+        tracker,
         engine: Engine::new(safety),
         fps: cfg.capture.fps,
         tolerance_ns: (cfg.capture.frame_set_tolerance_ms * 1e6) as u64,
@@ -250,7 +289,11 @@ pub fn run(a: RunArgs) -> Result<()> {
         fusion_budget_us: (cfg.supervisor.fusion_budget_ms * 1e3) as u64,
         incident,
     };
-    std::thread::Builder::new().name("pipeline".into()).spawn(move || pipeline.run())?;
+    // The per-cycle state lives on the pipeline thread's stack (fixed arrays, no heap per frame).
+    std::thread::Builder::new()
+        .name("pipeline".into())
+        .stack_size(PIPELINE_STACK_BYTES)
+        .spawn(move || pipeline.run())?;
     if let Some(addr) = &cfg.metrics_addr {
         let listener = std::net::TcpListener::bind(addr).with_context(|| format!("metrics on {addr}"))?;
         let shared = Arc::clone(&shared);

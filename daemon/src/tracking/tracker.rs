@@ -356,6 +356,11 @@ impl<S: PersonSlot> Tracker<S> {
         &self.cfg
     }
 
+    /// Cameras of the rig (the length of the frame [`Tracker::update`] takes).
+    pub fn rig_cameras(&self) -> usize {
+        self.rig.cameras.len()
+    }
+
     /// Every pool slot, live or not.
     pub fn tracks(&self) -> &[Track<S>] {
         &self.tracks

@@ -19,12 +19,14 @@ use hal::video::VideoSource;
 use hrc_guard::appliance::capture::FrameEvent;
 use hrc_guard::appliance::frameset::Member;
 use hrc_guard::appliance::incident::{IncidentRecorder, IncidentSettings};
+use hrc_guard::appliance::person::PersonState;
 use hrc_guard::appliance::pipeline::{Pipeline, Running};
 use hrc_guard::appliance::recording::{CameraInfo, Manifest};
 use hrc_guard::appliance::shared::Shared;
 use hrc_guard::appliance::stage::Recorded;
-use hrc_guard::fusion::{FusionConfig, ParticleFilter};
+use hrc_guard::fusion::FusionConfig;
 use hrc_guard::safety::{Engine, MAX_CAMERAS, SafetyConfig};
+use hrc_guard::tracking::{Tracker, TrackerConfig};
 
 pub const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
 pub const NAMES: [&str; 4] = ["cam01", "cam02", "cam03", "cam04"];
@@ -55,20 +57,40 @@ pub struct Rig {
     pub fed: HashMap<(usize, u64), Vec<u8>>,
 }
 
+/// One real-time rig at a time per test binary: each ticks four video decoders and a pipeline at
+/// the frame rate, and two at once on a 2-core machine miss frame periods (a frame_gap STOP)
+/// that the test did not cause. Hold the guard for the whole test.
+pub fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 pub fn rig(incident_dir: PathBuf) -> Rig {
+    rig_with(incident_dir, "pose-associated", guest_safety(), TrackerConfig::default().max_tracks)
+}
+
+/// The VM guest's safety config (the robot far from the recording's people).
+pub fn guest_safety() -> SafetyConfig {
+    SafetyConfig::load(&Path::new(ROOT).join("tests/vm/guest/safety.toml")).unwrap()
+}
+
+/// As [`rig`], replaying the recorded 2D detections of `data/pose2sim-demo/<detections>`
+/// (`pose-associated`: the participant only; `pose`: OpenPose's raw output, bystanders too),
+/// deciding with `safety`, tracking at most `max_tracks` persons.
+pub fn rig_with(incident_dir: PathBuf, detections: &str, safety: SafetyConfig, max_tracks: usize) -> Rig {
     let cams: Vec<(String, String)> = NAMES.iter().map(|n| (n.to_string(), format!("{n}.mp4"))).collect();
     let shared = Arc::new(Shared::new(&cams, W, H));
     let demo = Path::new(ROOT).join("data/pose2sim-demo");
     let rig = RigSource::Pose2Sim(demo.join("calibration/Calib_qualisys.toml")).load().unwrap();
     let names: Vec<String> = NAMES.iter().map(|s| s.to_string()).collect();
-    let stage = Recorded::load(&demo.join("pose-associated"), &rig, &names).unwrap();
+    let stage = Recorded::load(&demo.join(detections), &rig, &names).unwrap();
     let mut idx = [0usize; MAX_CAMERAS];
     for (i, n) in names.iter().enumerate() {
         idx[i] = rig.index_of_loose(n).unwrap();
     }
     let fc = FusionConfig { particles_per_joint: 64, observation_window_ms: 110.0, ..FusionConfig::default() };
-    let pf = ParticleFilter::new(&rig, fc);
-    let safety = SafetyConfig::load(&Path::new(ROOT).join("tests/vm/guest/safety.toml")).unwrap();
+    let tc = TrackerConfig { max_tracks, ..TrackerConfig::default() };
+    let tracker = Tracker::new(&rig, tc, fc, PersonState::without_activity).unwrap();
     let infos: Vec<CameraInfo> =
         cams.iter().map(|(n, d)| CameraInfo { name: n.clone(), device: d.clone(), width: W, height: H }).collect();
     let settings = IncidentSettings { dir: incident_dir, seconds: 1.0, frames: true };
@@ -83,7 +105,7 @@ pub fn rig(incident_dir: PathBuf) -> Rig {
         shared: Arc::clone(&shared),
         rx,
         stage: Box::new(stage),
-        fusion: Some((pf, idx)),
+        tracker: Some((Box::new(tracker), idx)),
         engine: Engine::new(safety),
         fps: FPS,
         tolerance_ns: 40_000_000,

@@ -1,0 +1,106 @@
+//! Several people through `run`'s pipeline: the four bundled demo videos fed as the capture
+//! threads feed them, with OpenPose's raw detections of the trial (`data/pose2sim-demo/pose`:
+//! besides the participant, cam01 and cam02 see a bystander at the back, whom Pose2Sim's own
+//! association drops), the multi-person tracker and the safety engine, as in `hrc-guard run`.
+//!
+//! The point of it: with the robot placed beside the bystander, a box that guards only the
+//! participant (`pose-associated`) runs the robot, and ours stops it, naming the bystander.
+
+mod appliance_common;
+
+use appliance_common::{Rig, guest_safety, rig_with};
+use hal::can::{Reason, WireState};
+use hrc_guard::safety::{Cause, Fault, SafetyConfig};
+use std::sync::atomic::Ordering::Relaxed;
+
+const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+
+/// The live tracks after `n` frame periods: (id, cameras used, mean joint position).
+fn settle(r: &mut Rig, n: usize) -> Vec<(u32, usize, [f64; 3])> {
+    for _ in 0..n {
+        r.tick(None);
+    }
+    r.run
+        .tracker()
+        .unwrap()
+        .tracks()
+        .iter()
+        .filter(|t| t.is_live())
+        .map(|t| {
+            let pts: Vec<[f64; 3]> = t.pose().joints.iter().flatten().map(|j| j.position_m).collect();
+            let m = std::array::from_fn(|k| pts.iter().map(|q| q[k]).sum::<f64>() / pts.len() as f64);
+            (t.id(), t.views_used(), m)
+        })
+        .collect()
+}
+
+fn dist_xy(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+}
+
+/// The guest's safety config with the robot's base at `base` (x, y).
+fn robot_at(base: [f64; 2]) -> SafetyConfig {
+    let text = std::fs::read_to_string(format!("{ROOT}/tests/vm/guest/safety.toml")).unwrap();
+    let moved = text.replace("base_m = [20.0, 0.0, 0.0]", &format!("base_m = [{}, {}, 0.0]", base[0], base[1]));
+    assert_ne!(moved, text, "the guest config's robot line changed: update this test");
+    SafetyConfig::from_toml_str(&moved, "robot_at").unwrap()
+}
+
+#[test]
+fn the_participant_and_the_bystander_are_both_tracked_and_the_robot_runs_when_both_are_far() {
+    let _serial = appliance_common::serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let mut r = rig_with(tmp.path().join("inc"), "pose", guest_safety(), 4);
+    let tracks = settle(&mut r, 30);
+    assert_eq!(tracks.len(), 2, "participant and bystander: {tracks:?}");
+    let participant = tracks.iter().find(|t| t.1 >= 3).expect("the participant, seen by 3-4 cameras");
+    let bystander = tracks.iter().find(|t| t.0 != participant.0).unwrap();
+    assert_eq!(bystander.1, 2, "the bystander: seen by cam01 and cam02 only");
+    let apart = dist_xy(participant.2, bystander.2);
+    assert!((2.5..4.5).contains(&apart), "the bystander stands ~3.4 m behind: {apart:.2} m");
+    assert_eq!(r.shared.persons.load(Relaxed), 2);
+    assert_eq!(r.shared.decision.load().state, WireState::Run, "robot 20 m away");
+    // Identities hold frame to frame.
+    let later = settle(&mut r, 20);
+    let ids = |t: &[(u32, usize, [f64; 3])]| t.iter().map(|t| t.0).collect::<Vec<_>>();
+    assert_eq!(ids(&later), ids(&tracks), "no identity switch, no new track");
+}
+
+#[test]
+fn a_robot_beside_the_bystander_stops_for_the_bystander_not_for_the_participant() {
+    let _serial = appliance_common::serial();
+    // Where the bystander stands (measured by the test above's tracks, ~[-4.4, 0.4]).
+    let tmp = tempfile::tempdir().unwrap();
+    let mut probe = rig_with(tmp.path().join("p"), "pose", guest_safety(), 4);
+    let tracks = settle(&mut probe, 30);
+    let bystander = *tracks.iter().find(|t| t.1 == 2).expect("bystander track");
+    let base = [bystander.2[0], bystander.2[1]];
+
+    // The participant alone (Pose2Sim's associated detections): 3.4 m from the robot's base, 2.4 m
+    // from its reach: RUN.
+    let mut one = rig_with(tmp.path().join("a"), "pose-associated", robot_at(base), 4);
+    settle(&mut one, 40);
+    assert_eq!(one.shared.decision.load().state, WireState::Run, "participant only: far enough");
+
+    // Everyone: the bystander is in the robot's reach: STOP, and the cause names their track.
+    let mut all = rig_with(tmp.path().join("b"), "pose", robot_at(base), 4);
+    let tracks = settle(&mut all, 40);
+    let d = all.shared.decision.load();
+    assert_eq!(d.state, WireState::Stop);
+    let bystander_id = tracks.iter().find(|t| t.1 == 2).expect("bystander track").0;
+    let cause = all.run.decision().unwrap().cause;
+    let person = match cause {
+        Some(Cause::Separation { person_id, .. } | Cause::Zone { person_id, .. }) => person_id,
+        other => panic!("expected a separation stop, got {other:?}"),
+    };
+    assert_eq!(person, bystander_id, "the reason names the bystander");
+
+    // One track only: the participant takes it (seen first by more cameras); the bystander is a
+    // person the box cannot account for, near the robot: STOP (too_many_persons), not ignored.
+    let mut full = rig_with(tmp.path().join("c"), "pose", robot_at(base), 1);
+    let tracks = settle(&mut full, 40);
+    assert_eq!(tracks.len(), 1);
+    let d = full.shared.decision.load();
+    assert_eq!((d.state, d.reason), (WireState::Stop, Reason::OtherFault), "{tracks:?}");
+    assert_eq!(full.run.decision().unwrap().cause, Some(Cause::Fault(Fault::TooManyPersons)));
+}
