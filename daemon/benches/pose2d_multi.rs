@@ -8,6 +8,10 @@
 //! then backwards so that tracking follows a continuous motion. Also the single-person estimator
 //! on cam03 in the same run, for comparison. Group `pose2d_multi_cpu` measures the calling thread's
 //! CPU time instead of wall time (the figure that holds on a loaded shared machine).
+//!
+//! Group `run_stage_4cams` is `hrc-guard run`'s 2D stage itself ([`BlazePose`]: one worker thread
+//! per camera, all four cameras' frames of one set estimated side by side): wall time per 4-camera
+//! frame set, the same frames in all four cameras, with 1, 2 and 3 people in each.
 
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -16,7 +20,12 @@ use std::time::Duration;
 use criterion::{Criterion, criterion_group, criterion_main};
 use hal::frame::Frame;
 use hal::video::VideoSource;
+use hrc_guard::appliance::frameset::{FrameSet, Member};
+use hrc_guard::appliance::shared::Shared;
+use hrc_guard::appliance::stage::{BlazePose, Pose2dStage};
 use hrc_guard::pose2d::{Mode, MultiPoseEstimator, Pose2dConfig, PoseEstimator};
+use hrc_guard::safety::MAX_CAMERAS;
+use hrc_guard::tracking::CameraPersons;
 
 const FRAMES: usize = 40;
 
@@ -119,5 +128,44 @@ fn multi(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, multi);
+/// `run`'s stage on 4 cameras showing the same frames, per frame set (wall time).
+fn run_stage(c: &mut Criterion) {
+    let cfg = Pose2dConfig::default();
+    let sets = [
+        ("1_person_each", there_and_back(frames("cam03"))),
+        ("2_persons_each", there_and_back(frames("cam01"))),
+        ("3_persons_each", there_and_back(three_people())),
+    ];
+    let mut g = c.benchmark_group("run_stage_4cams");
+    g.sample_size(10).measurement_time(Duration::from_secs(10)).warm_up_time(Duration::from_secs(2));
+    for (name, f) in &sets {
+        let (w, h) = (f[0].width, f[0].height);
+        let cams: Vec<(String, String)> = (0..4).map(|k| (format!("cam{k}"), String::new())).collect();
+        let shared = Shared::new(&cams, w, h);
+        let mut stage = BlazePose::load(&cfg, 4, w, h).expect("models and libonnxruntime");
+        let mut set = FrameSet { reference_ns: 0, members: [None; MAX_CAMERAS], count: 4, skew_ns: 0 };
+        let mut out: [CameraPersons; MAX_CAMERAS] = std::array::from_fn(|_| CameraPersons::empty(0));
+        let (mut i, mut persons, mut sets_done) = (0usize, 0usize, 0usize);
+        g.bench_function(*name, |b| {
+            b.iter(|| {
+                let frame = &f[i % f.len()];
+                let ts = 1 + i as u64 * 33_333_333;
+                for (k, cam) in shared.cameras.iter().enumerate() {
+                    cam.latest.lock().unwrap().rgb.copy_from_slice(&frame.rgb);
+                    set.members[k] = Some(Member { timestamp_ns: ts, slot: i as u32 });
+                }
+                set.reference_ns = ts;
+                stage.detect(&set, &shared, &mut out);
+                persons += out.iter().map(|o| o.persons.len()).sum::<usize>();
+                sets_done += 1;
+                i += 1;
+                black_box(&out);
+            })
+        });
+        eprintln!("{name}: {:.2} persons per 4-camera set", persons as f64 / sets_done.max(1) as f64);
+    }
+    g.finish();
+}
+
+criterion_group!(benches, multi, run_stage);
 criterion_main!(benches);

@@ -14,6 +14,7 @@
 //!
 //! Shared state is atomics ([`shared`]), so no thread can block another's safety path.
 
+pub mod blazepose;
 pub mod capture;
 pub mod config;
 pub mod frameset;

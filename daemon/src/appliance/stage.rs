@@ -18,16 +18,15 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
-use hal::frame::Frame;
-
 use crate::eval::real::Recording;
 use crate::io::openpose;
-use crate::pose2d::multi::MultiPoseEstimator;
 use crate::safety::MAX_CAMERAS;
 use crate::tracking::CameraPersons;
 
 use super::frameset::FrameSet;
 use super::shared::Shared;
+
+pub use super::blazepose::BlazePose;
 
 /// A 2D stage.
 pub trait Pose2dStage: Send {
@@ -42,7 +41,7 @@ pub trait Pose2dStage: Send {
 }
 
 /// Resets every camera's list: members at their timestamps, the others at 0.
-fn reset_all(set: &FrameSet, out: &mut [CameraPersons; MAX_CAMERAS]) {
+pub(super) fn reset_all(set: &FrameSet, out: &mut [CameraPersons; MAX_CAMERAS]) {
     for (c, o) in out.iter_mut().enumerate() {
         o.reset(set.members[c].map_or(0, |m| m.timestamp_ns));
     }
@@ -131,75 +130,5 @@ impl Pose2dStage for Recorded {
             self.forward = !self.forward;
         }
         self.next = if self.forward { self.next + 1 } else { self.next - 1 };
-    }
-}
-
-/// BlazePose on the live frames: one multi-person estimator (its own ONNX Runtime sessions, ROI
-/// tracking per person, detector schedule) and one frame buffer per camera, all made at start-up.
-pub struct BlazePose {
-    estimators: Vec<MultiPoseEstimator>,
-    frames: Vec<Frame>,
-    failed: bool,
-}
-
-impl std::fmt::Debug for BlazePose {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("BlazePose").field("cameras", &self.estimators.len()).field("failed", &self.failed).finish()
-    }
-}
-
-impl BlazePose {
-    /// Loads the models once per camera; `width` x `height` is the capture size; up to
-    /// `cfg.max_persons` persons per camera get a landmark run each.
-    pub fn load(
-        cfg: &crate::pose2d::runtime::Pose2dConfig,
-        cameras: usize,
-        width: u32,
-        height: u32,
-    ) -> Result<BlazePose> {
-        let mut estimators = Vec::with_capacity(cameras);
-        for c in 0..cameras {
-            estimators
-                .push(MultiPoseEstimator::new(cfg).with_context(|| format!("2D stage: BlazePose for camera {c}"))?);
-        }
-        Ok(BlazePose { estimators, frames: (0..cameras).map(|_| Frame::new(width, height)).collect(), failed: false })
-    }
-}
-
-impl Pose2dStage for BlazePose {
-    fn name(&self) -> &'static str {
-        "blazepose"
-    }
-    fn present(&self) -> bool {
-        !self.failed
-    }
-    fn detect(&mut self, set: &FrameSet, shared: &Shared, out: &mut [CameraPersons; MAX_CAMERAS]) {
-        reset_all(set, out);
-        if self.failed {
-            return;
-        }
-        for c in 0..self.estimators.len().min(shared.cameras.len()) {
-            let Some(member) = set.members[c] else { continue };
-            // Copy out under the lock (same size: no allocation) so capture is never held up by
-            // inference.
-            {
-                let Ok(latest) = shared.cameras[c].latest.lock() else { continue };
-                let buf = &mut self.frames[c];
-                if latest.rgb.len() != buf.rgb.len() {
-                    continue;
-                }
-                buf.rgb.copy_from_slice(&latest.rgb);
-                buf.timestamp_ns = latest.timestamp_ns;
-                buf.sequence = latest.sequence;
-            }
-            let est = &mut self.estimators[c];
-            if let Err(e) = est.estimate(&self.frames[c]) {
-                tracing::error!("2D stage: BlazePose failed on camera {c}: {e}; holding STOP (model_missing)");
-                self.failed = true;
-                reset_all(set, out);
-                return;
-            }
-            est.write_into(member.timestamp_ns, &mut out[c]);
-        }
     }
 }
