@@ -134,6 +134,13 @@ fn demo_runs_and_writes_its_report() {
     // 100 frames at 60 fps are 50 poses at the classifier's 30 Hz: no full window, so unknown.
     assert_eq!(j["activity"]["windows_classified"], 0, "{j}");
     assert!(j["activity"]["summary"].as_str().unwrap().starts_with("unknown"), "{j}");
+    // Several people: on OpenPose's raw detections the tracker follows the participant and the
+    // bystander cam01 and cam02 both see, and nobody else.
+    let mp = &j["multi_person"];
+    assert_eq!(mp["tracks_created"], 2, "{mp}");
+    assert!(mp["participant_track_frames"].as_u64().unwrap() >= 95, "{mp}");
+    assert!(mp["participant_ref_distance_median_mm"].as_f64().unwrap() < 30.0, "{mp}");
+    assert!(String::from_utf8_lossy(&text.stdout).contains("several people (tracker)"));
 }
 
 #[test]

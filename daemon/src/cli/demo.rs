@@ -24,6 +24,7 @@ use crate::pose2d::{Mode, Pose2dConfig};
 use crate::report;
 use crate::safety::{ActivityEstimate, RobotState, Scenario, StageHealth, replay};
 use crate::skeleton::EMPTY_POSE2D;
+use crate::tracking::TrackerConfig;
 
 /// Where the bundled recording lives in the source tree.
 pub const BUNDLED_DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/pose2sim-demo");
@@ -196,6 +197,10 @@ pub fn run(a: DemoArgs) -> Result<()> {
         ),
     };
 
+    // Several people: the multi-person tracker over OpenPose's raw detections of the same trial
+    // (every person of every file: cam01 and cam02 also see a bystander).
+    let (multi_line, multi_json) = multi_person(&rig, &a.data.join("pose"), a.fps, &reference)?;
+
     // Safety: the fused poses through the engine, with the scenario's zones and the activity.
     let scenario =
         Scenario::load(&a.scenario).with_context(|| format!("{}: the demo's safety scenario", a.scenario.display()))?;
@@ -248,6 +253,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         ("joint confidence, mean".into(), format!("{:.2}", mean(&confs))),
         ("fusion time per frame, mean".into(), format!("{} us", f1(&m["us_per_frame"]))),
         ("activity".into(), activity_line.clone()),
+        ("several people (tracker)".into(), multi_line),
         (
             "safety transitions".into(),
             format!("{} ({expected}); scenario: {}", safety_lines.join("; "), scenario.description),
@@ -289,6 +295,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         doc["safety_transitions"] = serde_json::json!(safety_lines);
         doc["safety_as_expected"] = serde_json::Value::Bool(!expected.starts_with("NOT"));
         doc["pose2d"] = pose2d_json(&two_d);
+        doc["multi_person"] = multi_json;
         doc["activity"] = serde_json::json!({
             "model": a.activity_model.display().to_string(),
             "windows_classified": classified,
@@ -312,6 +319,61 @@ pub fn run(a: DemoArgs) -> Result<()> {
         println!("  report: {}", out_file.display());
     }
     Ok(())
+}
+
+/// The tracker over the raw OpenPose detections in `dir` (every person of every file): a summary
+/// line and its JSON. The participant is the track nearest Pose2Sim's reconstruction.
+fn multi_person(
+    rig: &calibration::rig::Rig,
+    dir: &std::path::Path,
+    fps: f64,
+    reference: &real::Track,
+) -> Result<(String, serde_json::Value)> {
+    let cams = openpose::read_cameras(dir, None).with_context(|| format!("{}: raw detections", dir.display()))?;
+    let mut pairs = Vec::with_capacity(cams.len());
+    for c in &cams {
+        let idx = rig
+            .index_of_loose(&c.name)
+            .with_context(|| format!("{}: camera {} not in the rig", dir.display(), c.name))?;
+        pairs.push((idx, c));
+    }
+    let run =
+        crate::eval::multi_person::run_real(rig, &pairs, fps, &FusionConfig::default(), &TrackerConfig::default())
+            .context("tracker")?;
+    let doc = run.to_json(Some(reference));
+    let participant = doc["participant_track"].as_u64().map(|v| v as u32);
+    let centre = |id: u32| -> Option<[f64; 3]> {
+        let pts: Vec<[f64; 3]> = run.positions_of(id).iter().flatten().flatten().copied().collect();
+        (!pts.is_empty()).then(|| std::array::from_fn(|k| pts.iter().map(|p| p[k]).sum::<f64>() / pts.len() as f64))
+    };
+    let others: Vec<String> = run
+        .tracks
+        .iter()
+        .filter(|t| Some(t.id) != participant)
+        .map(|t| {
+            let apart = participant
+                .and_then(centre)
+                .zip(centre(t.id))
+                .map(|(a, b)| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt());
+            format!(
+                "track {} over {} frames, {} m from the participant",
+                t.id,
+                t.frames,
+                apart.map_or("?".into(), |d| format!("{d:.1}"))
+            )
+        })
+        .collect();
+    let line = format!(
+        "{} tracks on OpenPose's raw detections ({}): participant = track {} over {} of {} frames ({} mm from Pose2Sim); {}",
+        run.tracks.len(),
+        dir.display(),
+        participant.map_or("?".into(), |p| p.to_string()),
+        doc["participant_track_frames"],
+        run.frames,
+        doc["participant_ref_distance_median_mm"].as_f64().map_or("-".into(), |v| format!("{v:.1}")),
+        if others.is_empty() { "nobody else".into() } else { others.join("; ") }
+    );
+    Ok((line, doc))
 }
 
 fn pose2d_summary(t: &TwoD) -> String {
