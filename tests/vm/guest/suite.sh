@@ -82,6 +82,9 @@ grep '^hrc_camera_future_stamps_total' $f2 | sed 's/^/INFO /'
 skew=$(grep '^hrc_frame_set_skew_seconds' $f2 | awk '{print $2*1000}')
 echo "MEASURE frame_set_skew_ms $skew ms"
 for s in pose2d fusion engine; do echo "MEASURE stage_${s}_ms $(grep "^hrc_stage_seconds{stage=\"$s\"}" $f2 | awk '{print $2*1000}') ms"; done
+persons=$(grep '^hrc_persons_tracked' $f2 | awk '{print $2}')
+echo "MEASURE persons_tracked $persons persons"
+check "daemon-tracks-participant-and-bystander $persons" [ "$persons" = 2 ]
 lat=$(grep '^hrc_frame_to_output_seconds' $f2 | awk '{print $2*1000}')
 echo "MEASURE frame_to_output_ms $lat ms"
 check "frame-to-output-latency-reported $lat ms" within "$lat" 0.01 1000
