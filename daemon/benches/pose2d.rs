@@ -131,5 +131,56 @@ fn decode(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, single_stream, four_cameras, decode);
+/// Decode-to-joints end to end on one camera: the video file through ffmpeg and `hal::video`'s
+/// read-ahead thread, then the estimator, tracking mode; one iteration = one camera-frame. The video
+/// stays open across criterion's samples (ffmpeg keeps decoding ahead as it would for a camera);
+/// when the 100-frame file ends it is opened again and its first frame (ffmpeg's start-up and the
+/// detector run that starts tracking) is not timed, so the figure is the steady per-frame cost.
+fn decode_to_joints(c: &mut Criterion) {
+    let mut g = c.benchmark_group("decode_to_joints");
+    g.sample_size(20).measurement_time(Duration::from_secs(12)).warm_up_time(Duration::from_secs(3));
+    for (cam, threads) in [("cam01", 1), ("cam01", 2), ("cam02", 2)] {
+        let mut est = estimator(threads);
+        let mut open: Option<(VideoSource, Frame)> = None;
+        g.bench_function(format!("{cam}_tracking_intra{threads}"), |b| {
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                let mut left = iters;
+                while left > 0 {
+                    let (src, f) = open.get_or_insert_with(|| {
+                        let mut src = VideoSource::open(&video(cam)).expect("video");
+                        let mut f = src.new_frame();
+                        assert!(src.read_into(&mut f).expect("decodes"), "{cam}: empty video");
+                        est.reset();
+                        black_box(est.estimate(&f, Mode::Tracking).expect("inference"));
+                        (src, f)
+                    });
+                    let t = Instant::now();
+                    let mut more = true;
+                    while left > 0 {
+                        more = src.read_into(f).expect("decodes");
+                        if !more {
+                            break;
+                        }
+                        black_box(est.estimate(f, Mode::Tracking).expect("inference"));
+                        left -= 1;
+                    }
+                    total += t.elapsed();
+                    if !more {
+                        open = None;
+                    }
+                }
+                total
+            })
+        });
+        let c = est.counters();
+        eprintln!(
+            "{cam} intra{threads}: {} frames, {} detector runs, {} without a person",
+            c.frames, c.detector_runs, c.no_person
+        );
+    }
+    g.finish();
+}
+
+criterion_group!(benches, single_stream, four_cameras, decode, decode_to_joints);
 criterion_main!(benches);

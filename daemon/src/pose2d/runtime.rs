@@ -250,6 +250,12 @@ pub fn open_session(env: &Environment, cfg: &Pose2dConfig, file: &str) -> Result
         .map_err(|e| fail(e.into()))?
         .with_inter_threads(1)
         .map_err(|e| fail(e.into()))?
+        // ONNX Runtime's pool threads spin-wait for work by default: between two runs they hold a
+        // core that ffmpeg's decoding and the other cameras need on a small box.
+        .with_intra_op_spinning(false)
+        .map_err(|e| fail(e.into()))?
+        .with_inter_op_spinning(false)
+        .map_err(|e| fail(e.into()))?
         .commit_from_file(&path)
         .map_err(fail)?;
     Ok((session, path))
