@@ -3,7 +3,8 @@
 //! projection): tracking mode (the detector only on loss) and static mode (detector every frame),
 //! one stream; four cameras at once the way `demo` schedules them (one thread and one estimator
 //! per camera, 1 intra-op thread per session); and the ffmpeg decode of one frame, so that
-//! decode + pose per camera-frame can be added up. Frames are decoded once up front and replayed
+//! decode + pose per camera-frame can be added up; and decode-to-joints end to end (video file ->
+//! 15 joints, ffmpeg and the read-ahead thread included), the speed target. Frames are decoded once up front and replayed
 //! forwards then backwards so tracking follows a continuous motion for as long as criterion runs.
 
 use std::hint::black_box;
@@ -12,8 +13,8 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use hal::frame::Frame;
-use hal::video::VideoSource;
+use hal::frame::{Frame, Image};
+use hal::video::{Pixels, VideoFrame, VideoOptions, VideoSource};
 use hrc_guard::pose2d::{Mode, Pose2dConfig, PoseEstimator};
 
 const CAMS: [&str; 4] = ["cam01", "cam02", "cam03", "cam04"];
@@ -136,51 +137,95 @@ fn decode(c: &mut Criterion) {
 /// stays open across criterion's samples (ffmpeg keeps decoding ahead as it would for a camera);
 /// when the 100-frame file ends it is opened again and its first frame (ffmpeg's start-up and the
 /// detector run that starts tracking) is not timed, so the figure is the steady per-frame cost.
+/// `yuv`: the decoder's YUV 4:2:0 as `detect --video` and `demo` read it (only the sampled pixels
+/// converted); `rgb`: ffmpeg converts every pixel to RGB24 (image folders' layout, the old path).
 fn decode_to_joints(c: &mut Criterion) {
     let mut g = c.benchmark_group("decode_to_joints");
     g.sample_size(20).measurement_time(Duration::from_secs(12)).warm_up_time(Duration::from_secs(3));
-    for (cam, threads) in [("cam01", 1), ("cam01", 2), ("cam02", 2)] {
+    let cases = [
+        ("cam01", Pixels::Yuv420, 1),
+        ("cam01", Pixels::Rgb24, 1),
+        ("cam01", Pixels::Yuv420, 2),
+        ("cam01", Pixels::Rgb24, 2),
+        ("cam02", Pixels::Yuv420, 2),
+    ];
+    for (cam, pixels, threads) in cases {
         let mut est = estimator(threads);
-        let mut open: Option<(VideoSource, Frame)> = None;
-        g.bench_function(format!("{cam}_tracking_intra{threads}"), |b| {
-            b.iter_custom(|iters| {
-                let mut total = Duration::ZERO;
-                let mut left = iters;
-                while left > 0 {
-                    let (src, f) = open.get_or_insert_with(|| {
-                        let mut src = VideoSource::open(&video(cam)).expect("video");
-                        let mut f = src.new_frame();
-                        assert!(src.read_into(&mut f).expect("decodes"), "{cam}: empty video");
-                        est.reset();
-                        black_box(est.estimate(&f, Mode::Tracking).expect("inference"));
-                        (src, f)
-                    });
-                    let t = Instant::now();
-                    let mut more = true;
-                    while left > 0 {
-                        more = src.read_into(f).expect("decodes");
-                        if !more {
-                            break;
-                        }
-                        black_box(est.estimate(f, Mode::Tracking).expect("inference"));
-                        left -= 1;
-                    }
-                    total += t.elapsed();
-                    if !more {
-                        open = None;
-                    }
-                }
-                total
-            })
-        });
+        let name = format!("{cam}_{}_intra{threads}", if pixels == Pixels::Yuv420 { "yuv" } else { "rgb" });
+        match pixels {
+            Pixels::Yuv420 => bench_decode_to_joints(&mut g, &name, cam, &mut est, VideoSource::new_yuv420_frame),
+            Pixels::Rgb24 => bench_decode_to_joints(&mut g, &name, cam, &mut est, VideoSource::new_frame),
+        }
         let c = est.counters();
-        eprintln!(
-            "{cam} intra{threads}: {} frames, {} detector runs, {} without a person",
-            c.frames, c.detector_runs, c.no_person
-        );
+        eprintln!("{name}: {} frames, {} detector runs, {} without a person", c.frames, c.detector_runs, c.no_person);
     }
     g.finish();
 }
 
-criterion_group!(benches, single_stream, four_cameras, decode, decode_to_joints);
+fn bench_decode_to_joints<F>(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    name: &str,
+    cam: &str,
+    est: &mut PoseEstimator,
+    new_frame: fn(&VideoSource) -> F,
+) where
+    F: VideoFrame,
+    for<'a> &'a F: Into<Image<'a>>,
+{
+    let pixels = F::PIXELS;
+    let mut open: Option<(VideoSource, F)> = None;
+    g.bench_function(name, |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            let mut left = iters;
+            while left > 0 {
+                let (src, f) = open.get_or_insert_with(|| {
+                    let mut src = VideoSource::open_as(&video(cam), VideoOptions::default(), pixels).expect("video");
+                    let mut f = new_frame(&src);
+                    assert!(src.read_any_into(&mut f).expect("decodes"), "{cam}: empty video");
+                    est.reset();
+                    black_box(est.estimate(&f, Mode::Tracking).expect("inference"));
+                    (src, f)
+                });
+                let t = Instant::now();
+                let mut more = true;
+                while left > 0 {
+                    more = src.read_any_into(f).expect("decodes");
+                    if !more {
+                        break;
+                    }
+                    black_box(est.estimate(&*f, Mode::Tracking).expect("inference"));
+                    left -= 1;
+                }
+                total += t.elapsed();
+                if !more {
+                    open = None;
+                }
+            }
+            total
+        })
+    });
+}
+
+/// The crops alone, RGB vs YUV 4:2:0 source (the YUV path converts its four taps per sample).
+fn warp(c: &mut Criterion) {
+    use hrc_guard::pose2d::warp::{Border, RectPx, warp_rect};
+    let mut src = VideoSource::open_as(&video("cam01"), VideoOptions::default(), Pixels::Yuv420).expect("video");
+    let mut yuv = src.new_yuv420_frame();
+    assert!(src.read_yuv420_into(&mut yuv).expect("decodes"));
+    let rgb = yuv.to_rgb();
+    let mut g = c.benchmark_group("warp");
+    g.sample_size(30).measurement_time(Duration::from_secs(4));
+    let mut out = vec![0.0f32; 256 * 256 * 3];
+    let crop = RectPx { cx: 540.0, cy: 1000.0, w: 900.0, h: 900.0, rotation: 0.2 };
+    g.bench_function("landmark_crop_rgb", |b| {
+        b.iter(|| warp_rect(&rgb, crop, &mut out, 256, 256, Border::Replicate, 1.0 / 255.0, 0.0))
+    });
+    g.bench_function("landmark_crop_yuv", |b| {
+        b.iter(|| warp_rect(&yuv, crop, &mut out, 256, 256, Border::Replicate, 1.0 / 255.0, 0.0))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, single_stream, four_cameras, decode, decode_to_joints, warp);
 criterion_main!(benches);

@@ -1,6 +1,8 @@
 //! Video files as a frame source, decoded by the system `ffmpeg` (H.264, VP9 and whatever else the
 //! installed build reads): `ffprobe` reads the stream's size and rate, then one `ffmpeg` child writes
-//! raw RGB24 frames on a pipe. A reader thread reads one frame ahead into a spare buffer, so ffmpeg
+//! raw frames on a pipe: packed RGB24 ([`VideoSource::open`]) or the decoder's own planar YUV 4:2:0
+//! ([`VideoSource::open_as`] with [`Pixels::Yuv420`]: no colour conversion in ffmpeg, half the bytes
+//! on the pipe, for a consumer that converts only the pixels it samples). A reader thread reads one frame ahead into a spare buffer, so ffmpeg
 //! decodes the next frame while the caller works on this one (a pipe holds 64 KB, a 1080p frame is
 //! 6 MB: without it decoding and the caller's work would take turns); the spare and the caller's
 //! [`Frame`] buffer are swapped, not copied, and nothing is allocated per frame. A corrupt or
@@ -16,7 +18,7 @@ use std::process::{Child, ChildStderr, ChildStdout, Command, Stdio};
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 
-use crate::frame::Frame;
+use crate::frame::{Frame, Yuv420Frame, YuvMatrix};
 
 /// Why a video could not be opened or read.
 #[derive(Debug, thiserror::Error)]
@@ -50,6 +52,16 @@ pub enum VideoError {
         frames_read: u64,
         /// What ffmpeg said.
         detail: String,
+    },
+    /// The caller's frame buffer has another pixel layout than the source was opened for.
+    #[error("{path}: the source delivers {opened:?} frames, the buffer is for {buffer:?}")]
+    PixelLayout {
+        /// The file.
+        path: PathBuf,
+        /// What the source was opened for.
+        opened: Pixels,
+        /// What the buffer holds.
+        buffer: Pixels,
     },
     /// The caller's frame buffer has another size than the video.
     #[error("{path}: frame buffer is {got_w}x{got_h} but the video is {want_w}x{want_h}")]
@@ -91,6 +103,73 @@ pub struct VideoInfo {
     pub codec: String,
     /// Frame count, when the container states it.
     pub frames: Option<u64>,
+    /// The YUV -> RGB matrix ffmpeg uses for this stream (from its `color_space`; BT.601 when the
+    /// stream does not say, as ffmpeg assumes).
+    pub matrix: YuvMatrix,
+}
+
+/// The pixel layout a [`VideoSource`] delivers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Pixels {
+    /// Packed RGB24 into a [`Frame`] (ffmpeg converts every pixel).
+    #[default]
+    Rgb24,
+    /// Planar YUV 4:2:0 into a [`Yuv420Frame`] (ffmpeg's `yuv420p`, what H.264/VP9 decode to).
+    Yuv420,
+}
+
+/// A frame buffer a [`VideoSource`] decodes into: [`Frame`] or [`Yuv420Frame`].
+pub trait VideoFrame {
+    /// The layout this buffer holds.
+    const PIXELS: Pixels;
+    /// Width and height, px.
+    fn size(&self) -> (u32, u32);
+    /// The pixel bytes (swapped with the reader's spare buffer, never reallocated).
+    fn bytes_mut(&mut self) -> &mut Vec<u8>;
+    /// Sets the timestamp, the sequence number and (for YUV) the stream's matrix.
+    fn stamp(&mut self, timestamp_ns: u64, sequence: u64, matrix: YuvMatrix);
+}
+
+impl VideoFrame for Frame {
+    const PIXELS: Pixels = Pixels::Rgb24;
+    fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+    fn bytes_mut(&mut self) -> &mut Vec<u8> {
+        &mut self.rgb
+    }
+    fn stamp(&mut self, timestamp_ns: u64, sequence: u64, _: YuvMatrix) {
+        (self.timestamp_ns, self.sequence) = (timestamp_ns, sequence);
+    }
+}
+
+impl VideoFrame for Yuv420Frame {
+    const PIXELS: Pixels = Pixels::Yuv420;
+    fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+    fn bytes_mut(&mut self) -> &mut Vec<u8> {
+        &mut self.data
+    }
+    fn stamp(&mut self, timestamp_ns: u64, sequence: u64, matrix: YuvMatrix) {
+        (self.timestamp_ns, self.sequence, self.matrix) = (timestamp_ns, sequence, matrix);
+    }
+}
+
+impl Pixels {
+    fn frame_bytes(self, width: u32, height: u32) -> usize {
+        match self {
+            Pixels::Rgb24 => width as usize * height as usize * 3,
+            Pixels::Yuv420 => Yuv420Frame::byte_len(width, height),
+        }
+    }
+
+    fn ffmpeg_name(self) -> &'static str {
+        match self {
+            Pixels::Rgb24 => "rgb24",
+            Pixels::Yuv420 => "yuv420p",
+        }
+    }
 }
 
 /// Options of [`VideoSource::open_with`].
@@ -104,6 +183,8 @@ pub struct VideoOptions {
 pub struct VideoSource {
     path: PathBuf,
     info: VideoInfo,
+    pixels: Pixels,
+    frame_bytes: usize,
     child: Child,
     ahead: ReadAhead,
     stderr: Option<JoinHandle<String>>,
@@ -125,7 +206,7 @@ pub fn probe(path: &Path) -> Result<VideoInfo, VideoError> {
     }
     let out = Command::new("ffprobe")
         .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
-        .arg("stream=width,height,r_frame_rate,codec_name,nb_frames:stream_side_data=rotation")
+        .arg("stream=width,height,r_frame_rate,codec_name,nb_frames,color_space:stream_side_data=rotation")
         .args(["-of", "default=noprint_wrappers=1"])
         .arg(path)
         .stdin(Stdio::null())
@@ -161,6 +242,7 @@ pub fn probe(path: &Path) -> Result<VideoInfo, VideoError> {
         fps,
         codec: field("codec_name").unwrap_or("unknown").to_owned(),
         frames: field("nb_frames").and_then(|n| n.parse().ok()),
+        matrix: YuvMatrix::from_ffprobe(field("color_space")),
     })
 }
 
@@ -170,8 +252,15 @@ impl VideoSource {
         Self::open_with(path, VideoOptions::default())
     }
 
-    /// Opens a video with options (frame sampling).
+    /// Opens a video with options (frame sampling), RGB frames.
     pub fn open_with(path: &Path, options: VideoOptions) -> Result<VideoSource, VideoError> {
+        Self::open_as(path, options, Pixels::Rgb24)
+    }
+
+    /// Opens a video with options, delivering frames in the given layout (read them with
+    /// [`VideoSource::read_into`] into [`VideoSource::new_frame`]'s buffer, or
+    /// [`VideoSource::read_yuv420_into`] into [`VideoSource::new_yuv420_frame`]'s).
+    pub fn open_as(path: &Path, options: VideoOptions, pixels: Pixels) -> Result<VideoSource, VideoError> {
         let mut info = probe(path)?;
         let mut cmd = Command::new("ffmpeg");
         // -xerror: stop at the first decoding error instead of concealing it.
@@ -181,7 +270,7 @@ impl VideoSource {
             info.fps = 1.0 / every;
             info.frames = None;
         }
-        cmd.args(["-an", "-f", "rawvideo", "-pix_fmt", "rgb24", "pipe:1"]);
+        cmd.args(["-an", "-f", "rawvideo", "-pix_fmt", pixels.ffmpeg_name(), "pipe:1"]);
         let mut child = cmd
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
@@ -190,7 +279,7 @@ impl VideoSource {
             .map_err(|e| spawn_error(path, "ffmpeg", e))?;
         let stdout = child.stdout.take().expect("stdout was piped");
         let stderr = child.stderr.take().expect("stderr was piped");
-        let frame_bytes = info.width as usize * info.height as usize * 3;
+        let frame_bytes = pixels.frame_bytes(info.width, info.height);
         let ahead = match ReadAhead::spawn(stdout, frame_bytes) {
             Ok(a) => a,
             Err(source) => {
@@ -203,6 +292,8 @@ impl VideoSource {
             path: path.to_owned(),
             frame_period_ns: (1e9 / info.fps).round() as u64,
             info,
+            pixels,
+            frame_bytes,
             child,
             ahead,
             stderr: Some(spawn_stderr_reader(stderr)),
@@ -216,21 +307,45 @@ impl VideoSource {
         &self.info
     }
 
-    /// A frame buffer of this video's size, to pass to [`VideoSource::read_into`].
+    /// The layout this source delivers.
+    pub fn pixels(&self) -> Pixels {
+        self.pixels
+    }
+
+    /// An RGB frame buffer of this video's size, to pass to [`VideoSource::read_into`].
     pub fn new_frame(&self) -> Frame {
         Frame::new(self.info.width, self.info.height)
     }
 
-    /// Decodes the next frame into `frame` (whose size must be the video's). `Ok(false)` at the
-    /// clean end of the video. The timestamp is frame index / fps, the sequence the frame index.
+    /// A YUV 4:2:0 frame buffer of this video's size and matrix, for a source opened with
+    /// [`Pixels::Yuv420`].
+    pub fn new_yuv420_frame(&self) -> Yuv420Frame {
+        Yuv420Frame::new(self.info.width, self.info.height, self.info.matrix)
+    }
+
+    /// Decodes the next frame into `frame` (whose size must be the video's; the source opened for
+    /// RGB). `Ok(false)` at the clean end of the video. The timestamp is frame index / fps, the
+    /// sequence the frame index.
     pub fn read_into(&mut self, frame: &mut Frame) -> Result<bool, VideoError> {
-        if (frame.width, frame.height) != (self.info.width, self.info.height)
-            || frame.rgb.len() != self.info.width as usize * self.info.height as usize * 3
-        {
+        self.read_any_into(frame)
+    }
+
+    /// [`VideoSource::read_into`] for a source opened with [`Pixels::Yuv420`].
+    pub fn read_yuv420_into(&mut self, frame: &mut Yuv420Frame) -> Result<bool, VideoError> {
+        self.read_any_into(frame)
+    }
+
+    /// Either layout, as the buffer's type says (it must be the layout the source was opened for).
+    pub fn read_any_into<F: VideoFrame>(&mut self, frame: &mut F) -> Result<bool, VideoError> {
+        if F::PIXELS != self.pixels {
+            return Err(VideoError::PixelLayout { path: self.path.clone(), opened: self.pixels, buffer: F::PIXELS });
+        }
+        let (got_w, got_h) = frame.size();
+        if (got_w, got_h) != (self.info.width, self.info.height) || frame.bytes_mut().len() != self.frame_bytes {
             return Err(VideoError::BufferSize {
                 path: self.path.clone(),
-                got_w: frame.width,
-                got_h: frame.height,
+                got_w,
+                got_h,
                 want_w: self.info.width,
                 want_h: self.info.height,
             });
@@ -240,10 +355,10 @@ impl VideoSource {
         }
         let filled = match self.ahead.full.recv() {
             Ok(Chunk::Frame(mut buf)) => {
-                std::mem::swap(&mut frame.rgb, &mut buf);
+                std::mem::swap(frame.bytes_mut(), &mut buf);
                 // The caller's old buffer becomes the reader's next spare.
                 let _ = self.ahead.spare.send(buf);
-                frame.rgb.len()
+                self.frame_bytes
             }
             Ok(Chunk::End { filled }) => filled,
             Ok(Chunk::Failed(source)) => {
@@ -252,9 +367,8 @@ impl VideoSource {
             }
             Err(_) => 0,
         };
-        if filled == frame.rgb.len() {
-            frame.timestamp_ns = self.frames_read * self.frame_period_ns;
-            frame.sequence = self.frames_read;
+        if filled == self.frame_bytes {
+            frame.stamp(self.frames_read * self.frame_period_ns, self.frames_read, self.info.matrix);
             self.frames_read += 1;
             return Ok(true);
         }
@@ -268,7 +382,7 @@ impl VideoSource {
         let corrupt =
             |detail: String| VideoError::Corrupt { path: self.path.clone(), frames_read: self.frames_read, detail };
         if filled > 0 {
-            return Err(corrupt(format!("the last frame stops after {filled} of {} bytes", frame.rgb.len())));
+            return Err(corrupt(format!("the last frame stops after {filled} of {} bytes", self.frame_bytes)));
         }
         if !status.success() || !stderr.trim().is_empty() {
             let said =

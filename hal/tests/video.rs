@@ -93,3 +93,39 @@ fn a_corrupted_video_is_an_error() {
     let msg = e.to_string();
     assert!(msg.contains("bad.mp4") && msg.contains("corrupt"), "{msg}");
 }
+
+#[test]
+fn yuv420_frames_are_the_rgb_frames_before_ffmpeg_converts_them() {
+    use hal::frame::YuvMatrix;
+    use hal::video::Pixels;
+    // cam01 (H.264) does not state its matrix (ffmpeg assumes BT.601); cam02 (VP9) says BT.709.
+    for (cam, matrix) in [("cam01", YuvMatrix::Bt601), ("cam02", YuvMatrix::Bt709)] {
+        let mut rgb_src = VideoSource::open(&video(cam)).unwrap();
+        let mut yuv_src = VideoSource::open_as(&video(cam), VideoOptions::default(), Pixels::Yuv420).unwrap();
+        assert_eq!(yuv_src.info().matrix, matrix, "{cam}");
+        let mut rgb = rgb_src.new_frame();
+        let mut yuv = yuv_src.new_yuv420_frame();
+        assert_eq!(yuv.data.len(), 1080 * 1920 * 3 / 2);
+        for _ in 0..3 {
+            assert!(rgb_src.read_into(&mut rgb).unwrap() && yuv_src.read_yuv420_into(&mut yuv).unwrap());
+        }
+        assert_eq!((yuv.sequence, yuv.timestamp_ns, yuv.matrix), (2, 33_333_334, matrix));
+        let ours = yuv.to_rgb();
+        let max = ours.rgb.iter().zip(&rgb.rgb).map(|(a, b)| a.abs_diff(*b)).max().unwrap();
+        // The same bytes as ffmpeg's rgb24 (its x86 SIMD arithmetic, which YuvToRgb follows; other
+        // builds of ffmpeg may round differently by a level). The standard float formula is off
+        // by up to 3 levels, the wrong matrix by up to ~20.
+        let allowed = if cfg!(target_arch = "x86_64") { 0 } else { 2 };
+        assert!(max <= allowed, "{cam}: up to {max} levels from ffmpeg's rgb24");
+        while yuv_src.read_yuv420_into(&mut yuv).unwrap() {}
+        assert_eq!(yuv_src.frames_read(), 100, "{cam}");
+    }
+}
+
+#[test]
+fn a_buffer_of_the_other_layout_is_refused() {
+    let mut src = VideoSource::open_as(&video("cam01"), VideoOptions::default(), hal::video::Pixels::Yuv420).unwrap();
+    let mut f = src.new_frame();
+    let e = src.read_into(&mut f).unwrap_err().to_string();
+    assert!(e.contains("Yuv420") && e.contains("Rgb24") && e.contains("cam01.mp4"), "{e}");
+}

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::Args;
-use hal::frame::Frame;
+use hal::frame::{Frame, Image, Yuv420Frame};
 
 use crate::pose2d::{Mode, Person, Pose2dConfig, PoseEstimator};
 
@@ -46,6 +46,31 @@ pub struct DetectArgs {
     pub json: bool,
 }
 
+/// A frame of either source: a video's decoder output as YUV 4:2:0 (the 2D pose stage converts only
+/// the pixels it samples), an image folder's RGB.
+pub enum SourceFrame {
+    /// From an image folder.
+    Rgb(Frame),
+    /// From a video.
+    Yuv420(Yuv420Frame),
+}
+
+impl SourceFrame {
+    /// The frame as the 2D pose stage reads it.
+    pub fn image(&self) -> Image<'_> {
+        match self {
+            SourceFrame::Rgb(f) => Image::Rgb(f),
+            SourceFrame::Yuv420(f) => Image::Yuv420(f),
+        }
+    }
+}
+
+impl<'a> From<&'a SourceFrame> for Image<'a> {
+    fn from(f: &'a SourceFrame) -> Image<'a> {
+        f.image()
+    }
+}
+
 /// A frame source of either kind.
 pub enum Source {
     /// A video file.
@@ -58,25 +83,32 @@ impl Source {
     /// Opens the video or the folder.
     pub fn open(video: Option<&PathBuf>, images: Option<&PathBuf>) -> Result<Source> {
         match (video, images) {
-            (Some(v), _) => Ok(Source::Video(hal::video::VideoSource::open(v)?)),
+            (Some(v), _) => Ok(Source::Video(hal::video::VideoSource::open_as(
+                v,
+                hal::video::VideoOptions::default(),
+                hal::video::Pixels::Yuv420,
+            )?)),
             (None, Some(d)) => Ok(Source::Images(hal::image_folder::ImageFolder::open(d, 1.0)?)),
             (None, None) => anyhow::bail!("give --video or --images"),
         }
     }
 
-    /// A buffer of the source's frame size.
-    pub fn new_frame(&self) -> Frame {
+    /// A buffer of the source's frame size and pixel layout.
+    pub fn new_frame(&self) -> SourceFrame {
         match self {
-            Source::Video(v) => v.new_frame(),
-            Source::Images(i) => i.new_frame(),
+            Source::Video(v) if v.pixels() == hal::video::Pixels::Rgb24 => SourceFrame::Rgb(v.new_frame()),
+            Source::Video(v) => SourceFrame::Yuv420(v.new_yuv420_frame()),
+            Source::Images(i) => SourceFrame::Rgb(i.new_frame()),
         }
     }
 
     /// The next frame; `false` at the end.
-    pub fn read_into(&mut self, f: &mut Frame) -> Result<bool> {
-        Ok(match self {
-            Source::Video(v) => v.read_into(f)?,
-            Source::Images(i) => i.read_into(f)?,
+    pub fn read_into(&mut self, f: &mut SourceFrame) -> Result<bool> {
+        Ok(match (self, f) {
+            (Source::Video(v), SourceFrame::Yuv420(f)) => v.read_yuv420_into(f)?,
+            (Source::Images(i), SourceFrame::Rgb(f)) => i.read_into(f)?,
+            (Source::Video(v), SourceFrame::Rgb(f)) => v.read_into(f)?,
+            _ => anyhow::bail!("internal: a frame buffer of the other source kind"),
         })
     }
 
@@ -130,7 +162,8 @@ pub fn run(a: DetectArgs) -> Result<()> {
     while a.max_frames.is_none_or(|m| (frames.len() as u64) < m) && source.read_into(&mut frame)? {
         let t = Instant::now();
         let c0 = thread_cpu_ns();
-        let person = est.estimate(&frame, mode).with_context(|| format!("frame {}", frame.sequence))?;
+        let image = frame.image();
+        let person = est.estimate(image, mode).with_context(|| format!("frame {}", image.sequence()))?;
         ms.push(t.elapsed().as_secs_f64() * 1000.0);
         if let (Some(a), Some(b)) = (c0, thread_cpu_ns()) {
             cpu_ms.push((b.saturating_sub(a)) as f64 * 1e-6);
@@ -140,16 +173,16 @@ pub fn run(a: DetectArgs) -> Result<()> {
             match &person {
                 Some(p) => println!(
                     "frame {:4}: person, presence {:.2}, nose ({:.1}, {:.1}) px{}",
-                    frame.sequence,
+                    frame.image().sequence(),
                     p.presence,
                     p.joints[0].x_px,
                     p.joints[0].y_px,
                     if p.detection_score.is_some() { ", detector" } else { "" }
                 ),
-                None => println!("frame {:4}: no person", frame.sequence),
+                None => println!("frame {:4}: no person", frame.image().sequence()),
             }
         }
-        frames.push(serde_json::json!({"index": frame.sequence, "joints": joints_json(person.as_ref())}));
+        frames.push(serde_json::json!({"index": frame.image().sequence(), "joints": joints_json(person.as_ref())}));
     }
     bar.finish_and_clear();
     let c = est.counters();
@@ -165,8 +198,8 @@ pub fn run(a: DetectArgs) -> Result<()> {
         let doc = serde_json::json!({
             "source": a.video.as_ref().or(a.images.as_ref()).map(|p| p.display().to_string()),
             "mode": if a.static_mode { "static" } else { "tracking" },
-            "width": frame.width,
-            "height": frame.height,
+            "width": frame.image().width(),
+            "height": frame.image().height(),
             "joint_names": crate::skeleton::Joint::ALL.iter().map(|j| j.name()).collect::<Vec<_>>(),
             "detector_runs": c.detector_runs,
             "pose2d_ms_mean": crate::eval::num(crate::eval::mean(&ms)),

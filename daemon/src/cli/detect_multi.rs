@@ -62,7 +62,7 @@ pub fn run(a: DetectArgs) -> Result<()> {
     while a.max_frames.is_none_or(|m| (frames.len() as u64) < m) && source.read_into(&mut frame)? {
         let t = Instant::now();
         let c0 = thread_cpu_ns();
-        est.estimate(&frame).with_context(|| format!("{}: frame {}", src_path.display(), frame.sequence))?;
+        est.estimate(&frame).with_context(|| format!("{}: frame {}", src_path.display(), frame.image().sequence()))?;
         let persons = est.persons();
         ms.push(t.elapsed().as_secs_f64() * 1000.0);
         if let (Some(a), Some(b)) = (c0, thread_cpu_ns()) {
@@ -71,21 +71,22 @@ pub fn run(a: DetectArgs) -> Result<()> {
         histogram[persons.len()] += 1;
         bar.inc(1);
         if let Some(dir) = &out_dir {
-            write_file(&dir.join(format!("{stem}.{:04}.json", frame.sequence)), persons)?;
+            write_file(&dir.join(format!("{stem}.{:04}.json", frame.image().sequence())), persons)?;
         }
         if !a.json {
             let noses: Vec<String> =
                 persons.iter().map(|p| format!("({:.0}, {:.0})", p.joints[0].x_px, p.joints[0].y_px)).collect();
             println!(
                 "frame {:4}: {} person(s){} nose {}",
-                frame.sequence,
+                frame.image().sequence(),
                 persons.len(),
                 if est.dropped() > 0 { format!(", {} dropped", est.dropped()) } else { String::new() },
                 noses.join(" ")
             );
         }
         let people: Vec<serde_json::Value> = persons.iter().map(|p| joints_json(Some(p))).collect();
-        frames.push(serde_json::json!({"index": frame.sequence, "persons": people, "dropped": est.dropped()}));
+        frames
+            .push(serde_json::json!({"index": frame.image().sequence(), "persons": people, "dropped": est.dropped()}));
     }
     bar.finish_and_clear();
     let c = est.counters();
@@ -105,8 +106,8 @@ pub fn run(a: DetectArgs) -> Result<()> {
             "mode": "multi_person",
             "max_persons": cfg.max_persons,
             "detect_every_frames": cfg.detect_every_frames,
-            "width": frame.width,
-            "height": frame.height,
+            "width": frame.image().width(),
+            "height": frame.image().height(),
             "joint_names": crate::skeleton::Joint::ALL.iter().map(|j| j.name()).collect::<Vec<_>>(),
             "detector_runs": c.detector_runs,
             "landmark_runs": c.landmark_runs,

@@ -22,7 +22,7 @@ pub mod warp;
 
 use std::path::PathBuf;
 
-use hal::frame::Frame;
+use hal::frame::Image;
 use ort::session::Session;
 use ort::value::TensorRef;
 
@@ -193,8 +193,10 @@ impl PoseEstimator {
         &self.detections
     }
 
-    /// The person in `frame`, or `None`.
-    pub fn estimate(&mut self, frame: &Frame, mode: Mode) -> Result<Option<Person>, Pose2dError> {
+    /// The person in `frame` (an RGB [`hal::frame::Frame`] or a YUV [`hal::frame::Yuv420Frame`]),
+    /// or `None`.
+    pub fn estimate<'a>(&mut self, frame: impl Into<Image<'a>>, mode: Mode) -> Result<Option<Person>, Pose2dError> {
+        let frame = frame.into();
         self.counters.frames += 1;
         if mode == Mode::Tracking
             && let Some(roi) = self.tracked
@@ -212,8 +214,8 @@ impl PoseEstimator {
         Ok(result)
     }
 
-    fn detect_then_landmarks(&mut self, frame: &Frame) -> Result<Option<Person>, Pose2dError> {
-        let (w, h) = (frame.width as f32, frame.height as f32);
+    fn detect_then_landmarks(&mut self, frame: Image<'_>) -> Result<Option<Person>, Pose2dError> {
+        let (w, h) = (frame.width() as f32, frame.height() as f32);
         let side = w.max(h);
         warp::warp_rect(
             frame,
@@ -230,7 +232,7 @@ impl PoseEstimator {
         let pad = [(side - w) / side / 2.0, (side - h) / side / 2.0];
         let centre = detector::remove_letterbox(best.keypoints[0], pad);
         let scale = detector::remove_letterbox(best.keypoints[1], pad);
-        let roi = Roi::from_alignment_points(centre, scale, frame.width, frame.height);
+        let roi = Roi::from_alignment_points(centre, scale, frame.width(), frame.height());
         if !roi.is_usable() {
             return Ok(None);
         }
@@ -266,11 +268,11 @@ impl PoseEstimator {
 
     fn landmarks_at(
         &mut self,
-        frame: &Frame,
+        frame: Image<'_>,
         roi: Roi,
         detection_score: Option<f32>,
     ) -> Result<Option<Person>, Pose2dError> {
-        let [cx, cy, w, h] = roi.to_pixels(frame.width, frame.height);
+        let [cx, cy, w, h] = roi.to_pixels(frame.width(), frame.height());
         warp::warp_rect(
             frame,
             RectPx { cx, cy, w, h, rotation: roi.rotation },
@@ -290,12 +292,12 @@ impl PoseEstimator {
         let next = Roi::from_alignment_points(
             [self.landmarks[landmarks::AUX_CENTRE].x, self.landmarks[landmarks::AUX_CENTRE].y],
             [self.landmarks[landmarks::AUX_SCALE].x, self.landmarks[landmarks::AUX_SCALE].y],
-            frame.width,
-            frame.height,
+            frame.width(),
+            frame.height(),
         );
         self.tracked = next.is_usable().then_some(next);
         Ok(Some(Person {
-            joints: joints::to_joints(&self.landmarks, frame.width, frame.height),
+            joints: joints::to_joints(&self.landmarks, frame.width(), frame.height()),
             presence,
             roi,
             detection_score,

@@ -19,7 +19,7 @@
 //! holds [`DETECTIONS_CAPACITY`], the per-square counts [`MAX_SQUARES`]); what ONNX Runtime
 //! allocates inside `Session::run` is its own.
 
-use hal::frame::Frame;
+use hal::frame::Image;
 
 use super::roi::Roi;
 use super::warp::{self, Border, RectPx};
@@ -165,7 +165,8 @@ impl MultiPoseEstimator {
     }
 
     /// Every person in `frame`; see the module doc for the schedule.
-    pub fn estimate(&mut self, frame: &Frame) -> Result<&[Person], Pose2dError> {
+    pub fn estimate<'a>(&mut self, frame: impl Into<Image<'a>>) -> Result<&[Person], Pose2dError> {
+        let frame: Image<'_> = frame.into();
         let landmark_runs0 = self.est.counters.landmark_runs;
         let detector_runs0 = self.est.counters.detector_runs;
         self.persons.clear();
@@ -243,8 +244,8 @@ impl MultiPoseEstimator {
     /// The tile grid: (columns, rows, side px); (0, 0, 0) without tiles. Square 0 is the whole
     /// frame, letterboxed; squares 1.. are tiles of `detector_tile_px` (grown until at most
     /// [`MAX_SQUARES`] - 1 fit), evenly spread and overlapping where the frame is not a multiple.
-    fn grid(&self, frame: &Frame) -> (usize, usize, f32) {
-        let (w, h) = (frame.width as f32, frame.height as f32);
+    fn grid(&self, frame: Image<'_>) -> (usize, usize, f32) {
+        let (w, h) = (frame.width() as f32, frame.height() as f32);
         let mut side = self.detector_tile_px as f32;
         if side <= 0.0 || side >= w.max(h) {
             return (0, 0, 0.0);
@@ -256,14 +257,14 @@ impl MultiPoseEstimator {
         ((w / side).ceil() as usize, (h / side).ceil() as usize, side)
     }
 
-    fn square_count(&self, frame: &Frame) -> usize {
+    fn square_count(&self, frame: Image<'_>) -> usize {
         let (nx, ny, _) = self.grid(frame);
         1 + nx * ny
     }
 
     /// Square `k`'s centre and side, px.
-    fn square(&self, frame: &Frame, k: usize) -> (f32, f32, f32) {
-        let (w, h) = (frame.width as f32, frame.height as f32);
+    fn square(&self, frame: Image<'_>, k: usize) -> (f32, f32, f32) {
+        let (w, h) = (frame.width() as f32, frame.height() as f32);
         if k == 0 {
             return (0.5 * w, 0.5 * h, w.max(h));
         }
@@ -273,7 +274,7 @@ impl MultiPoseEstimator {
         (at(ix, nx, w), at(iy, ny, h), side)
     }
 
-    fn run_square(&mut self, frame: &Frame, k: usize) -> Result<(), Pose2dError> {
+    fn run_square(&mut self, frame: Image<'_>, k: usize) -> Result<(), Pose2dError> {
         let (cx, cy, side) = self.square(frame, k);
         let dropped = self.detect_in_square(frame, cx, cy, side)?;
         self.held_dropped[k] = dropped;
@@ -282,9 +283,9 @@ impl MultiPoseEstimator {
 
     /// The detector on the square (`cx`, `cy`, `side`, px) of `frame`, then a landmark run for
     /// every detection that is not a person already reported.
-    fn detect_in_square(&mut self, frame: &Frame, cx: f32, cy: f32, side: f32) -> Result<u8, Pose2dError> {
+    fn detect_in_square(&mut self, frame: Image<'_>, cx: f32, cy: f32, side: f32) -> Result<u8, Pose2dError> {
         let mut dropped = 0u8;
-        let (w, h) = (frame.width as f32, frame.height as f32);
+        let (w, h) = (frame.width() as f32, frame.height() as f32);
         warp::warp_rect(
             frame,
             RectPx { cx, cy, w: side, h: side, rotation: 0.0 },
@@ -302,8 +303,8 @@ impl MultiPoseEstimator {
             let roi = Roi::from_alignment_points(
                 to_image(det.keypoints[0]),
                 to_image(det.keypoints[1]),
-                frame.width,
-                frame.height,
+                frame.width(),
+                frame.height(),
             );
             tracing::trace!(score = det.score, x = roi.x_centre, y = roi.y_centre, side = roi.width, "detection");
             if !roi.is_usable() || self.near_a_tracked_person(&roi, frame) {
@@ -334,10 +335,10 @@ impl MultiPoseEstimator {
     }
 
     /// Whether a detection's ROI is centred on one of this frame's persons' ROIs.
-    fn near_a_tracked_person(&self, roi: &Roi, frame: &Frame) -> bool {
-        let [cx, cy, sw, sh] = roi.to_pixels(frame.width, frame.height);
+    fn near_a_tracked_person(&self, roi: &Roi, frame: Image<'_>) -> bool {
+        let [cx, cy, sw, sh] = roi.to_pixels(frame.width(), frame.height());
         self.persons.iter().any(|p| {
-            let [tx, ty, tw, th] = p.roi.to_pixels(frame.width, frame.height);
+            let [tx, ty, tw, th] = p.roi.to_pixels(frame.width(), frame.height());
             let side = sw.max(sh).min(tw.max(th));
             (cx - tx).hypot(cy - ty) < SAME_PERSON_CENTRE_FRAC * side
         })

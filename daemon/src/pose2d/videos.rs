@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use hal::frame::Frame;
-use hal::video::{VideoError, VideoSource};
+use hal::video::{Pixels, VideoError, VideoOptions, VideoSource};
 
 use super::{Counters, Mode, Person, Pose2dConfig, Pose2dError, PoseEstimator};
 
@@ -45,7 +45,7 @@ pub struct CameraRun {
     pub people: Vec<Option<Person>>,
     /// The frame at the requested snapshot index (for the report's picture).
     pub snapshot: Option<Frame>,
-    /// Time per frame from decoded RGB to joints, ms.
+    /// Time per frame from the decoded frame to joints, ms.
     pub pose_ms: Vec<f64>,
     /// Time per frame of decoding (waiting on ffmpeg's pipe), ms.
     pub decode_ms: Vec<f64>,
@@ -81,9 +81,11 @@ fn run_one(
     on_frame: &(dyn Fn() + Sync),
 ) -> Result<CameraRun, CameraRunError> {
     let video_err = |source| CameraRunError::Video { camera: name.to_owned(), source };
-    let mut source = VideoSource::open(path).map_err(video_err)?;
+    // The decoder's YUV: the estimator converts only the pixels it samples (the same bytes as
+    // ffmpeg's RGB would be); the snapshot is converted whole, once.
+    let mut source = VideoSource::open_as(path, VideoOptions::default(), Pixels::Yuv420).map_err(video_err)?;
     let mut est = PoseEstimator::new(cfg).map_err(|source| CameraRunError::Pose { camera: name.to_owned(), source })?;
-    let mut frame = source.new_frame();
+    let mut frame = source.new_yuv420_frame();
     let capacity = source.info().frames.unwrap_or(0) as usize;
     let mut run = CameraRun {
         name: name.to_owned(),
@@ -99,7 +101,7 @@ fn run_one(
             break;
         }
         let t0 = Instant::now();
-        if !source.read_into(&mut frame).map_err(video_err)? {
+        if !source.read_yuv420_into(&mut frame).map_err(video_err)? {
             break;
         }
         let t1 = Instant::now();
@@ -108,7 +110,7 @@ fn run_one(
         run.decode_ms.push((t1 - t0).as_secs_f64() * 1e3);
         run.pose_ms.push(t1.elapsed().as_secs_f64() * 1e3);
         if frame.sequence == snapshot_index {
-            run.snapshot = Some(frame.clone());
+            run.snapshot = Some(frame.to_rgb());
         }
         run.people.push(person);
         on_frame();
