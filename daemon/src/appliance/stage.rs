@@ -130,6 +130,7 @@ impl BlazePose {
         height: u32,
     ) -> Result<BlazePose> {
         let mut estimators = Vec::with_capacity(cameras);
+        let cfg = &cfg.for_cameras(cameras);
         for c in 0..cameras {
             estimators.push(PoseEstimator::new(cfg).with_context(|| format!("2D stage: BlazePose for camera {c}"))?);
         }

@@ -13,6 +13,10 @@ use ort::session::Session;
 use ort::session::builder::GraphOptimizationLevel;
 use serde::Deserialize;
 
+/// Most intra-op threads an auto `intra_threads` gives one session (the landmark model gains little
+/// beyond).
+pub const MAX_AUTO_INTRA_THREADS: usize = 4;
+
 /// Environment variable naming libonnxruntime.so.
 pub const ENV_ONNXRUNTIME: &str = "HRC_GUARD_ONNXRUNTIME";
 /// Environment variable naming the folder with the two .onnx models.
@@ -91,7 +95,9 @@ pub struct Pose2dConfig {
     pub onnxruntime: Option<PathBuf>,
     /// Folder with pose_detection.onnx and pose_landmark_full.onnx; `None`: the provisioning cache.
     pub models_dir: Option<PathBuf>,
-    /// ONNX Runtime intra-op threads per session (each camera has its own sessions).
+    /// ONNX Runtime intra-op threads per session (each camera has its own sessions); 0 = auto:
+    /// the machine's cores shared among the cameras running (one camera on the 2-core box: 2;
+    /// four: 1 each), at most [`MAX_AUTO_INTRA_THREADS`].
     pub intra_threads: usize,
     /// Minimum detector score.
     pub min_detection_score: f32,
@@ -117,7 +123,7 @@ impl Default for Pose2dConfig {
         Pose2dConfig {
             onnxruntime: None,
             models_dir: None,
-            intra_threads: 1,
+            intra_threads: 0,
             min_detection_score: 0.5,
             min_tracking_score: 0.5,
             refine_kernel: 9,
@@ -151,8 +157,8 @@ impl Pose2dConfig {
 
     /// Checks the numeric fields.
     pub fn validate(&self) -> Result<(), String> {
-        if self.intra_threads == 0 || self.intra_threads > 64 {
-            return Err(format!("intra_threads = {} (1..=64)", self.intra_threads));
+        if self.intra_threads > 64 {
+            return Err(format!("intra_threads = {} (0 = auto, or 1..=64)", self.intra_threads));
         }
         for (name, v) in
             [("min_detection_score", self.min_detection_score), ("min_tracking_score", self.min_tracking_score)]
@@ -166,6 +172,17 @@ impl Pose2dConfig {
         }
         super::multi::validate(self.max_persons, self.detector_tile_px)?;
         Ok(())
+    }
+
+    /// This config for `cameras` cameras running at once: an auto `intra_threads` (0) becomes the
+    /// cores divided among them, at least 1, at most [`MAX_AUTO_INTRA_THREADS`].
+    pub fn for_cameras(&self, cameras: usize) -> Pose2dConfig {
+        let mut cfg = self.clone();
+        if cfg.intra_threads == 0 {
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            cfg.intra_threads = (cores / cameras.max(1)).clamp(1, MAX_AUTO_INTRA_THREADS);
+        }
+        cfg
     }
 
     /// libonnxruntime.so's path and where it came from.
@@ -234,7 +251,8 @@ pub fn environment(cfg: &Pose2dConfig) -> Result<Environment, Pose2dError> {
     Ok(env)
 }
 
-/// Opens one model as a session with `intra_threads` threads; `file` inside the configured folder.
+/// Opens one model as a session with `intra_threads` threads (auto: as for one camera); `file` inside
+/// the configured folder.
 pub fn open_session(env: &Environment, cfg: &Pose2dConfig, file: &str) -> Result<(Session, PathBuf), Pose2dError> {
     let (dir, origin) = cfg.models_dir();
     let path = dir.join(file);
@@ -242,11 +260,13 @@ pub fn open_session(env: &Environment, cfg: &Pose2dConfig, file: &str) -> Result
         return Err(Pose2dError::ModelMissing { path, origin });
     }
     let fail = |e: ort::Error| Pose2dError::ModelLoad { path: path.clone(), detail: e.to_string() };
+    // A caller that did not say how many cameras share the cores runs one camera.
+    let threads = cfg.for_cameras(1).intra_threads;
     let session = Session::builder(env)
         .map_err(fail)?
         .with_optimization_level(GraphOptimizationLevel::Level3)
         .map_err(|e| fail(e.into()))?
-        .with_intra_threads(cfg.intra_threads)
+        .with_intra_threads(threads)
         .map_err(|e| fail(e.into()))?
         .with_inter_threads(1)
         .map_err(|e| fail(e.into()))?
@@ -281,6 +301,21 @@ mod tests {
         assert!(e.contains("model_dir"), "{e}");
         std::fs::write(&f, "[other]\n").unwrap();
         assert_eq!(Pose2dConfig::from_file(&f).unwrap(), Pose2dConfig::default());
+        std::fs::write(&f, "[pose2d]\nintra_threads = 65\n").unwrap();
+        let e = Pose2dConfig::from_file(&f).unwrap_err().to_string();
+        assert!(e.contains("intra_threads = 65"), "{e}");
+    }
+
+    #[test]
+    fn auto_threads_share_the_cores_among_the_cameras() {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let auto = Pose2dConfig::default();
+        assert_eq!(auto.intra_threads, 0);
+        assert_eq!(auto.for_cameras(1).intra_threads, cores.clamp(1, MAX_AUTO_INTRA_THREADS));
+        assert_eq!(auto.for_cameras(4).intra_threads, (cores / 4).clamp(1, MAX_AUTO_INTRA_THREADS));
+        assert_eq!(auto.for_cameras(64).intra_threads, 1);
+        let fixed = Pose2dConfig { intra_threads: 3, ..Pose2dConfig::default() };
+        assert_eq!(fixed.for_cameras(4).intra_threads, 3, "a configured count stays");
     }
 
     #[test]

@@ -1,7 +1,8 @@
 //! 2D pose on several cameras' videos at once, the way the box schedules its four cameras: one
 //! thread per camera, each with its own [`PoseEstimator`] (its own two ONNX Runtime sessions,
-//! `intra_threads` each, default 1) so that no camera waits for another's inference and the
-//! cameras share the cores; the detector runs only when a camera loses its person.
+//! `intra_threads` each, by default the cores shared among the cameras) so that no camera waits
+//! for another's inference and the cameras share the cores; the detector runs only when a camera
+//! loses its person. Frames are read as the decoder's YUV 4:2:0 (see [`super::warp`]).
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -62,6 +63,7 @@ pub fn run_videos(
     max_frames: Option<u64>,
     on_frame: &(dyn Fn() + Sync),
 ) -> Result<Vec<CameraRun>, CameraRunError> {
+    let cfg = &cfg.for_cameras(cameras.len());
     std::thread::scope(|s| {
         let handles: Vec<_> = cameras
             .iter()
