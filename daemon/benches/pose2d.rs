@@ -113,23 +113,29 @@ fn decode(c: &mut Criterion) {
     g.sample_size(10).measurement_time(Duration::from_secs(8));
     for cam in ["cam01", "cam02"] {
         g.bench_function(format!("{cam}_frame"), |b| {
-            b.iter_custom(|iters| {
-                let mut total = Duration::ZERO;
-                let mut left = iters;
-                while left > 0 {
-                    let mut src = VideoSource::open(&video(cam)).expect("video");
-                    let mut f = src.new_frame();
-                    let t = Instant::now();
-                    while left > 0 && src.read_into(&mut f).expect("decodes") {
-                        left -= 1;
-                    }
-                    total += t.elapsed();
-                }
-                total
-            })
+            b.iter_custom(|iters| decode_frames(cam, iters, VideoSource::new_frame))
+        });
+        g.bench_function(format!("{cam}_frame_yuv"), |b| {
+            b.iter_custom(|iters| decode_frames(cam, iters, VideoSource::new_yuv420_frame))
         });
     }
     g.finish();
+}
+
+/// Time to read `iters` frames (the file reopened as often as needed, opening not timed).
+fn decode_frames<F: VideoFrame>(cam: &str, iters: u64, new_frame: fn(&VideoSource) -> F) -> Duration {
+    let mut total = Duration::ZERO;
+    let mut left = iters;
+    while left > 0 {
+        let mut src = VideoSource::open_as(&video(cam), VideoOptions::default(), F::PIXELS).expect("video");
+        let mut f = new_frame(&src);
+        let t = Instant::now();
+        while left > 0 && src.read_any_into(&mut f).expect("decodes") {
+            left -= 1;
+        }
+        total += t.elapsed();
+    }
+    total
 }
 
 /// Decode-to-joints end to end on one camera: the video file through ffmpeg and `hal::video`'s

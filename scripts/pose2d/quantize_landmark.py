@@ -1,7 +1,10 @@
 """Static int8 (QDQ) quantization of the BlazePose landmark model, calibrated on the demo videos.
 
-Experimental, opt-in: `hrc-guard` uses the float model unless the config's [pose2d] models_dir
-points at a folder holding this script's output. Calibration inputs are crops around the person
+Experimental, NOT used: measured on the 2-core x86-64 machine (AVX512-VNNI) with ONNX Runtime 1.32,
+one intra-op thread, the QDQ int8 model took 19.3 ms a run against the float model's 19.2 ms (no
+gain: the model is mostly depthwise convolutions), so the project keeps the float model. To try
+it: copy pose_detection.onnx and this script's output (named pose_landmark_full.onnx) into a
+folder and point the config's [pose2d] models_dir (or $HRC_GUARD_MODELS_DIR) at it. Calibration inputs are crops around the person
 (from MediaPipe's reference joints in data/pose2sim-demo/mediapipe-0.10.14/), every 4th frame of
 the four demo videos, decoded by the system ffmpeg, 256x256 RGB in [0, 1] as the daemon feeds them.
 
