@@ -142,6 +142,14 @@ impl PoseEstimator {
         let env = runtime::environment(cfg)?;
         let (detector, detector_path) = runtime::open_session(&env, cfg, runtime::DETECTOR_FILE)?;
         let (landmark, landmark_path) = runtime::open_session(&env, cfg, runtime::LANDMARK_FILE)?;
+        if landmark.outputs().len() > 3 {
+            // ONNX Runtime runs every output's layers; the segmentation mask is half the model's time.
+            tracing::warn!(
+                "{}: the landmark model still has its {} outputs (segmentation mask included, about twice the time a frame); run scripts/provision-models to drop the unused ones",
+                landmark_path.display(),
+                landmark.outputs().len()
+            );
+        }
         let mut est = PoseEstimator {
             detector,
             landmark,
