@@ -1,6 +1,7 @@
 //! Hardware seams of hrc-guard and their real drivers: the clock every stage stamps its data with,
-//! the RGB frame every source delivers (and a video's YUV 4:2:0 one), the frame sources (V4L2 capture, video files through the
-//! system ffmpeg, image folders), and the stop outputs (GPIO character device, SocketCAN).
+//! the RGB frame every source delivers (and a video's YUV 4:2:0 one), the frame sources (V4L2
+//! capture, video files through the system ffmpeg, image folders), and the stop outputs (GPIO
+//! character device, SocketCAN).
 #![deny(missing_docs)]
 
 pub mod can;
