@@ -101,6 +101,7 @@ impl BlazePose {
     pub fn load(cfg: &Pose2dConfig, cameras: usize, width: u32, height: u32) -> Result<BlazePose> {
         let mut workers = Vec::with_capacity(cameras);
         let mut threads = Vec::with_capacity(cameras);
+        let cfg = &cfg.for_cameras(cameras);
         for c in 0..cameras {
             let est = MultiPoseEstimator::new(cfg).with_context(|| format!("2D stage: BlazePose for camera {c}"))?;
             let w = Arc::new(Worker {

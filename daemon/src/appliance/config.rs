@@ -88,7 +88,8 @@ pub struct Pose2dConfig {
     /// For "blazepose": side of the detector's tiles, px (default 720; 0 = whole frame only).
     #[serde(default)]
     pub detector_tile_px: Option<u32>,
-    /// For "blazepose": ONNX Runtime intra-op threads per camera (default 1).
+    /// For "blazepose": ONNX Runtime intra-op threads per camera (default 0 = auto: the cores
+    /// divided among the cameras, at least 1).
     #[serde(default)]
     pub intra_threads: Option<usize>,
 }
