@@ -60,6 +60,9 @@ impl std::fmt::Debug for Pipeline {
     }
 }
 
+/// Doubts the tracker has away from the robot are logged at most this often.
+pub const DOUBT_LOG_EVERY: Duration = Duration::from_secs(10);
+
 fn us(t: Instant) -> u64 {
     t.elapsed().as_micros() as u64
 }
@@ -77,6 +80,7 @@ pub struct Running {
     rig_frame: Vec<CameraPersons>,
     persons: heapless::Vec<PersonInput, MAX_TRACKS>,
     doubt: Option<Fault>,
+    doubt_logged: Option<Instant>,
     pose2d_over: bool,
     fusion_over: bool,
     latency_ms: f64,
@@ -113,6 +117,7 @@ impl Pipeline {
             rig_frame: vec![CameraPersons::empty(0); rig_cameras],
             persons: heapless::Vec::new(),
             doubt: None,
+            doubt_logged: None,
             pose2d_over: false,
             fusion_over: false,
             latency_ms: 0.0,
@@ -180,6 +185,19 @@ impl Running {
                 let report = tracker.update(&self.rig_frame);
                 self.doubt = doubt_fault(self.p.engine.config(), report);
                 shared.doubts.store(report.doubts.len() as u64, Relaxed);
+                // Doubts away from the robot do not stop it, but are logged (at most every
+                // DOUBT_LOG_EVERY: the text allocates, and a bystander can flicker every frame).
+                if self.doubt.is_none()
+                    && let Some(d) = report.doubts.first()
+                    && self.doubt_logged.is_none_or(|t| t.elapsed() >= DOUBT_LOG_EVERY)
+                {
+                    tracing::info!(
+                        doubts = report.doubts.len(),
+                        first = ?d.kind,
+                        "tracker: a person it cannot account for, away from the robot (no stop)"
+                    );
+                    self.doubt_logged = Some(Instant::now());
+                }
                 tracker.persons(&mut self.persons);
                 shared.persons.store(self.persons.len() as u64, Relaxed);
             }
