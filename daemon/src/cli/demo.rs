@@ -330,13 +330,9 @@ fn multi_person(
     reference: &real::Track,
 ) -> Result<(String, serde_json::Value)> {
     let cams = openpose::read_cameras(dir, None).with_context(|| format!("{}: raw detections", dir.display()))?;
-    let mut pairs = Vec::with_capacity(cams.len());
-    for c in &cams {
-        let idx = rig
-            .index_of_loose(&c.name)
-            .with_context(|| format!("{}: camera {} not in the rig", dir.display(), c.name))?;
-        pairs.push((idx, c));
-    }
+    // The rig mapping (and its error for a camera the rig lacks) as `eval fusion` has it.
+    let rec = real::Recording::align(rig, &cams, dir)?;
+    let pairs: Vec<(usize, &openpose::OpenPoseCamera)> = rec.cameras.iter().map(|(i, _)| *i).zip(&cams).collect();
     let run =
         crate::eval::multi_person::run_real(rig, &pairs, fps, &FusionConfig::default(), &TrackerConfig::default())
             .context("tracker")?;
