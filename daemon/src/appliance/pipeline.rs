@@ -35,7 +35,6 @@ pub struct Pipeline {
     /// The 2D stage.
     pub stage: Box<dyn Pose2dStage>,
     /// The tracker (fusion per person) and, per appliance camera, its rig index (absent without
-    /// a calibration).
     /// a calibration). Boxed: a pool of filters and activity windows is a few hundred KiB.
     pub tracker: Option<(Box<Tracker<PersonState>>, [usize; MAX_CAMERAS])>,
     /// The safety engine.
@@ -85,8 +84,6 @@ pub struct Running {
     fusion_over: bool,
     latency_ms: f64,
     last_decision: Instant,
-    last_state: crate::safety::State,
-    last_cause: Option<&'static str>,
     decision: Option<Decision>,
     stale_ns: u64,
 }
@@ -122,8 +119,6 @@ impl Pipeline {
             fusion_over: false,
             latency_ms: 0.0,
             last_decision: Instant::now(),
-            last_state: crate::safety::State::Stop,
-            last_cause: None,
             decision: None,
             stale_ns,
             p: self,
@@ -242,14 +237,15 @@ impl Running {
             manual_reset: false,
         };
         let d = self.p.engine.decide_with(&input, self.doubt);
+        // Before the first decision the box is in STOP with no cause.
+        let (was_state, was_cause) =
+            self.decision.map_or((crate::safety::State::Stop, None), |p| (p.state, p.cause.map(|c| c.kind())));
         self.decision = Some(d);
         shared.engine_us.store(us(t2), Relaxed);
-        if d.state != self.last_state || d.cause.map(|c| c.kind()) != self.last_cause {
+        if d.state != was_state || d.cause.map(|c| c.kind()) != was_cause {
             // Transitions only (rare): the text allocates, the steady state does not.
             let why = d.cause.map(|c| c.describe(self.p.engine.config())).unwrap_or_default();
             tracing::info!(state = d.state.name(), "decision: {why}");
-            self.last_state = d.state;
-            self.last_cause = d.cause.map(|c| c.kind());
         }
         // The activity on the bus is that of the person the cause names, if any.
         let named = match d.cause {
