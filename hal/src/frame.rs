@@ -27,6 +27,18 @@ impl Frame {
         Frame { width, height, rgb: vec![0; width as usize * height as usize * 3], timestamp_ns: 0, sequence: 0 }
     }
 
+    /// Copies `src`'s pixels, timestamp and sequence number into this frame's buffer (no
+    /// allocation); false, and nothing copied, when their buffers differ in size.
+    pub fn copy_from(&mut self, src: &Frame) -> bool {
+        if src.rgb.len() != self.rgb.len() {
+            return false;
+        }
+        self.rgb.copy_from_slice(&src.rgb);
+        self.timestamp_ns = src.timestamp_ns;
+        self.sequence = src.sequence;
+        true
+    }
+
     /// The pixel at (x, y) as [R, G, B]; `None` outside the image.
     pub fn pixel(&self, x: u32, y: u32) -> Option<[u8; 3]> {
         if x >= self.width || y >= self.height {
@@ -254,6 +266,19 @@ impl<'a> From<&'a Yuv420Frame> for Image<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn copy_from_takes_pixels_and_stamps_of_the_same_size_only() {
+        let mut src = Frame::new(2, 1);
+        src.rgb.copy_from_slice(&[1, 2, 3, 4, 5, 6]);
+        (src.timestamp_ns, src.sequence) = (7, 8);
+        let mut dst = Frame::new(2, 1);
+        assert!(dst.copy_from(&src));
+        assert_eq!((dst.rgb.as_slice(), dst.timestamp_ns, dst.sequence), (&[1, 2, 3, 4, 5, 6][..], 7, 8));
+        let mut other = Frame::new(1, 1);
+        assert!(!other.copy_from(&src));
+        assert_eq!((other.rgb.as_slice(), other.timestamp_ns), (&[0, 0, 0][..], 0), "nothing copied");
+    }
 
     #[test]
     fn pixel_addresses_rows_and_refuses_outside() {

@@ -161,12 +161,9 @@ impl Pose2dStage for BlazePose {
             let Ok(latest) = shared.cameras[c].latest.lock() else { continue };
             let w = &self.workers[c];
             let mut slot = w.lock();
-            if latest.rgb.len() != slot.frame.rgb.len() {
+            if !slot.frame.copy_from(&latest) {
                 continue;
             }
-            slot.frame.rgb.copy_from_slice(&latest.rgb);
-            slot.frame.timestamp_ns = latest.timestamp_ns;
-            slot.frame.sequence = latest.sequence;
             slot.job = Job::Run(member.timestamp_ns);
             drop(latest);
             w.cv.notify_all();

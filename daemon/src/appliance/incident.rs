@@ -133,12 +133,7 @@ impl Ring {
             }
             let Some(cam) = shared.cameras.get(c) else { continue };
             let Ok(latest) = cam.latest.lock() else { continue };
-            if latest.rgb.len() == buf.rgb.len() {
-                buf.rgb.copy_from_slice(&latest.rgb);
-                buf.timestamp_ns = latest.timestamp_ns;
-                buf.sequence = latest.sequence;
-                slot.frame_ok[c] = true;
-            }
+            slot.frame_ok[c] = buf.copy_from(&latest);
         }
         self.head = (self.head + 1) % cap;
         self.len = (self.len + 1).min(cap);

@@ -219,12 +219,7 @@ pub fn run(a: RecordArgs) -> Result<()> {
                 continue;
             }
             let Ok(latest) = shared.cameras[c].latest.lock() else { continue };
-            if latest.rgb.len() == copies[c].rgb.len() {
-                copies[c].rgb.copy_from_slice(&latest.rgb);
-                copies[c].timestamp_ns = latest.timestamp_ns;
-                copies[c].sequence = latest.sequence;
-                have[c] = true;
-            }
+            have[c] = copies[c].copy_from(&latest);
         }
         let members = (0..n)
             .map(|c| {
