@@ -1,5 +1,5 @@
-//! `hrc-guard measure-reaction`: injects a fault (runs a shell command) and times how long the
-//! outputs take to reach STOP, watched from outside the daemon the way the robot sees them: the
+//! `hrc-guard measure-reaction`: injects a fault (runs a shell command, or sends a signal to a
+//! process itself) and times how long the outputs take to reach STOP, watched from outside the daemon the way the robot sees them: the
 //! GPIO line's value (a file: gpio-sim's sysfs in the test guest, or a loopback input's value)
 //! and the CAN stream (validated like can-monitor; a receiver timeout counts as STOP at the
 //! moment it fires). Used by the virtual-hardware tests and for commissioning a box.
@@ -17,9 +17,17 @@ use serde::Serialize;
 /// Options of `measure-reaction`.
 #[derive(Debug, Args)]
 pub struct MeasureArgs {
-    /// Shell command that causes the fault.
+    /// Shell command that causes the fault (its own start-up, slow in an emulated guest, is part
+    /// of the time measured).
+    #[arg(long, required_unless_present = "signal", conflicts_with = "signal")]
+    pub fault: Option<String>,
+    /// The fault is this signal (KILL, STOP, TERM, ABRT, SEGV) sent to --pid by kill(2) right
+    /// after the clock starts: the time is the daemon's and the kernel's alone.
+    #[arg(long, requires = "pid", value_parser = parse_signal)]
+    pub signal: Option<Signal>,
+    /// The process --signal goes to.
     #[arg(long)]
-    pub fault: String,
+    pub pid: Option<i32>,
     /// A file holding the STOP line's value ("0"/"1").
     #[arg(long)]
     pub gpio_value: Option<PathBuf>,
@@ -48,10 +56,58 @@ pub struct MeasureArgs {
     pub json: bool,
 }
 
+/// A signal --signal can send: the faults a process can suffer from outside or by its own bug.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Signal {
+    name: &'static str,
+    number: i32,
+}
+
+const SIGNALS: [Signal; 5] = [
+    Signal { name: "KILL", number: libc::SIGKILL },
+    Signal { name: "STOP", number: libc::SIGSTOP },
+    Signal { name: "TERM", number: libc::SIGTERM },
+    Signal { name: "ABRT", number: libc::SIGABRT },
+    Signal { name: "SEGV", number: libc::SIGSEGV },
+];
+
+fn parse_signal(s: &str) -> Result<Signal, String> {
+    let name = s.trim().to_ascii_uppercase();
+    let name = name.strip_prefix("SIG").unwrap_or(&name);
+    SIGNALS.iter().copied().find(|g| g.name == name).ok_or_else(|| {
+        let known: Vec<&str> = SIGNALS.iter().map(|g| g.name).collect();
+        format!("unknown signal '{s}' (one of {})", known.join(", "))
+    })
+}
+
+/// The fault, started: a shell command runs beside the watch; a signal has been delivered.
+enum Injected {
+    Command(std::process::Child),
+    Signalled,
+}
+
+fn inject(a: &MeasureArgs) -> Result<Injected> {
+    if let (Some(sig), Some(pid)) = (a.signal, a.pid) {
+        if pid <= 0 {
+            bail!("--pid {pid}: a process id is positive (0 and negative ids name process groups)");
+        }
+        // SAFETY: kill(2) takes two plain integers and touches no memory of ours; pid > 0 names
+        // one process.
+        let rc = unsafe { libc::kill(pid, sig.number) };
+        if rc != 0 {
+            bail!("sending SIG{} to process {pid}: {}", sig.name, std::io::Error::last_os_error());
+        }
+        return Ok(Injected::Signalled);
+    }
+    let cmd = a.fault.as_deref().context("nothing to inject: give --fault or --signal")?;
+    let child = std::process::Command::new("sh").arg("-c").arg(cmd).spawn().context("running the fault command")?;
+    Ok(Injected::Command(child))
+}
+
 /// The result.
 #[derive(Debug, Serialize)]
 pub struct Reaction {
-    /// The fault command.
+    /// The fault: the command, or "SIG<name> to <pid>".
     pub fault: String,
     /// Fault to GPIO STOP, ms (None: not watched or not reached).
     pub gpio_ms: Option<f64>,
@@ -132,8 +188,7 @@ pub fn run(a: MeasureArgs) -> Result<()> {
         }
     }
     let t0 = kernel_monotonic_ns();
-    let mut child =
-        std::process::Command::new("sh").arg("-c").arg(&a.fault).spawn().context("running the fault command")?;
+    let injected = inject(&a)?;
     let (mut gpio_ms, mut can_ms, mut can_how, mut can_reason) = (None, None, None, None);
     let mut low_since: Option<u64> = None;
     // The wave's edges keep being followed across the fault: a stop is timed from its last edge.
@@ -179,8 +234,14 @@ pub fn run(a: MeasureArgs) -> Result<()> {
             break;
         }
     }
-    let _ = child.wait();
-    let r = Reaction { fault: a.fault, gpio_ms, can_ms, can_how, can_reason };
+    if let Injected::Command(mut child) = injected {
+        let _ = child.wait();
+    }
+    let fault = match (a.signal, a.pid) {
+        (Some(sig), Some(pid)) => format!("SIG{} to {pid}", sig.name),
+        _ => a.fault.unwrap_or_default(),
+    };
+    let r = Reaction { fault, gpio_ms, can_ms, can_how, can_reason };
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
     } else {
@@ -191,7 +252,48 @@ pub fn run(a: MeasureArgs) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::WaveWatch;
+    use super::{Injected, MeasureArgs, WaveWatch, inject, parse_signal};
+    use std::os::unix::process::ExitStatusExt;
+
+    fn args(signal: &str, pid: i32) -> MeasureArgs {
+        MeasureArgs {
+            fault: None,
+            signal: Some(parse_signal(signal).unwrap()),
+            pid: Some(pid),
+            gpio_value: None,
+            dynamic: false,
+            hold_ms: 250.0,
+            can: None,
+            base_id: 0x1A0,
+            ready_timeout_s: 1.0,
+            timeout_ms: 100.0,
+            json: false,
+        }
+    }
+
+    #[test]
+    fn a_signal_fault_is_delivered_to_the_process_itself() {
+        let mut child = std::process::Command::new("sleep").arg("30").spawn().unwrap();
+        assert!(matches!(inject(&args("KILL", child.id() as i32)).unwrap(), Injected::Signalled));
+        assert_eq!(child.wait().unwrap().signal(), Some(libc::SIGKILL));
+    }
+
+    #[test]
+    fn a_signal_to_no_process_or_a_group_is_an_error() {
+        let e = inject(&args("TERM", 0)).err().unwrap().to_string();
+        assert!(e.contains("--pid 0"), "{e}");
+        // Far above any pid_max: no such process.
+        let e = inject(&args("TERM", 999_999_999)).err().unwrap().to_string();
+        assert!(e.contains("SIGTERM to process 999999999"), "{e}");
+    }
+
+    #[test]
+    fn signals_are_named_with_or_without_sig_and_unknown_ones_are_refused() {
+        assert_eq!(parse_signal("KILL").unwrap().number, libc::SIGKILL);
+        assert_eq!(parse_signal("sigstop").unwrap().number, libc::SIGSTOP);
+        let e = parse_signal("HUP").unwrap_err();
+        assert!(e.contains("'HUP'") && e.contains("KILL"), "{e}");
+    }
 
     const MS: u64 = 1_000_000;
 

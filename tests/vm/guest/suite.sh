@@ -51,9 +51,10 @@ for d in /dev/v4l/by-path/*; do
   if within "$f" 13.5 16.5; then pass "v4l2-ctl-rate-$n $f fps"; else fail "v4l2-ctl-rate-$n got '$f' fps, want $FPS"; fi
 done
 
-# measure-reaction times a fault from the moment it starts the fault command (sh -c CMD), so each
-# reaction time below includes that command's own start-up, which emulation makes slow. Measured
-# here with harmless commands of the same kind (mean of 5, /proc/uptime resolution 10 ms).
+# measure-reaction times a command fault (--fault CMD) from the moment it starts it (sh -c CMD),
+# so those reaction times (CAN down, unplug) include the command's own start-up, which emulation
+# makes slow; signals (SIGKILL, SIGSTOP) it sends itself. Measured here with harmless commands of
+# the same kind (mean of 5, /proc/uptime resolution 10 ms).
 part fault-tools
 cost_ms() {
   a=$(cut -d' ' -f1 /proc/uptime); for i in 1 2 3 4 5; do sh -c "$1" >/dev/null 2>&1; done
@@ -121,7 +122,9 @@ check "can-monitor-stream-valid $acc pairs" sh -c "[ '$acc' -ge 120 ] && grep -q
 
 # 3. SIGKILL: the kernel releases the lines (pull-down: STOP); the CAN receiver times out.
 part sigkill
-timeout 40 $D measure-reaction --ready-timeout-s 15 --fault "kill -9 $PID" --gpio-value $STOP_V --can vcan0 --json > /tmp/r.json 2>/dev/null
+# measure-reaction sends the signal itself (kill(2) right after its clock starts): no shell start-up
+# in the figure.
+timeout 40 $D measure-reaction --ready-timeout-s 15 --signal KILL --pid $PID --gpio-value $STOP_V --can vcan0 --json > /tmp/r.json 2>/dev/null
 echo "INFO sigkill $(cat /tmp/r.json)"
 g=$(json_num /tmp/r.json gpio_ms); c=$(json_num /tmp/r.json can_ms)
 echo "MEASURE reaction_sigkill_gpio_ms $g ms"; echo "MEASURE reaction_sigkill_can_ms $c ms"
@@ -155,13 +158,24 @@ edges=$(awk -v f=$STOP_V 'BEGIN{
 hz=$(awk -v e="$edges" 'BEGIN{printf "%.2f", e/2/2.0}')
 echo "MEASURE toggle_wave_hz $hz Hz"
 check "toggle-wave-at-10hz $hz Hz" within "$hz" 8.5 11.5
-timeout 40 $D measure-reaction --ready-timeout-s 15 --fault "kill -STOP $PID" --gpio-value $STOP_V --dynamic --hold-ms 250 --can vcan0 --json > /tmp/r.json 2>/dev/null
+timeout 40 $D measure-reaction --ready-timeout-s 15 --signal STOP --pid $PID --gpio-value $STOP_V --dynamic --hold-ms 250 --can vcan0 --json > /tmp/r.json 2>/dev/null
 echo "INFO hang $(cat /tmp/r.json)"
 g=$(json_num /tmp/r.json gpio_ms); c=$(json_num /tmp/r.json can_ms)
 echo "MEASURE reaction_hang_wave_stops_ms $g ms"; echo "MEASURE reaction_hang_can_ms $c ms"
 check "hang-wave-stops-within-100ms $g" within "$g" 0 100
 check "hang-can-timeout-within-150ms $c" within "$c" 0 150
 kill -9 $PID; kill -CONT $PID 2>/dev/null; wait $PID 2>/dev/null
+# A dead process in dynamic mode: the wave stops at once (the kernel's release of the line, when
+# it comes, is the last edge), whatever the process's memory makes its teardown cost.
+if start_daemon /tmp/appliance-toggle.toml; then
+  timeout 40 $D measure-reaction --ready-timeout-s 15 --signal KILL --pid $PID --gpio-value $STOP_V --dynamic --hold-ms 250 --json > /tmp/r.json 2>/dev/null
+  echo "INFO sigkill-toggle $(cat /tmp/r.json)"
+  g=$(json_num /tmp/r.json gpio_ms); echo "MEASURE reaction_sigkill_toggle_wave_stops_ms $g ms"
+  check "sigkill-toggle-wave-stops-within-100ms $g" within "$g" 0 100
+  wait $PID 2>/dev/null
+else
+  fail "daemon-toggle-restarts"
+fi
 
 # 6. A camera unplugged and replugged. vivid's Disconnect control is the unplug: it unregisters
 # the node, so the daemon's handle gets ENODEV and new opens fail; vivid re-registers the node
