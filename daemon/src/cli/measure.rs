@@ -28,6 +28,12 @@ pub struct MeasureArgs {
     /// The process --signal goes to.
     #[arg(long)]
     pub pid: Option<i32>,
+    /// Time a --fault command's fault from the moment it shows, not from the command's start
+    /// (which an emulated guest makes slow): `PATH` = when PATH disappears, `PATH=TEXT` = when the
+    /// file reads TEXT (`/sys/class/net/can0/operstate=down`), `kmsg:TEXT` = when the kernel logs
+    /// a line containing TEXT (`kmsg:vivid-000: disconnect`; needs read access to /dev/kmsg).
+    #[arg(long, requires = "fault", value_parser = parse_seen)]
+    pub fault_seen: Option<FaultSeen>,
     /// A file holding the STOP line's value ("0"/"1").
     #[arg(long)]
     pub gpio_value: Option<PathBuf>,
@@ -80,6 +86,93 @@ fn parse_signal(s: &str) -> Result<Signal, String> {
     })
 }
 
+/// How a fault shows itself in the file system.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum FaultSeen {
+    /// The path disappears.
+    Gone(PathBuf),
+    /// The file's trimmed content equals the text.
+    Reads(PathBuf, String),
+    /// The kernel log gets a line containing the text.
+    Kmsg(String),
+}
+
+fn parse_seen(s: &str) -> Result<FaultSeen, String> {
+    if let Some(text) = s.strip_prefix("kmsg:") {
+        if text.is_empty() {
+            return Err(format!("'{s}': give the text after kmsg:"));
+        }
+        return Ok(FaultSeen::Kmsg(text.to_string()));
+    }
+    let (path, text) = match s.split_once('=') {
+        Some((p, t)) => (p, Some(t.trim())),
+        None => (s, None),
+    };
+    if path.is_empty() || !path.starts_with('/') {
+        return Err(format!("'{s}': give an absolute path, optionally =TEXT"));
+    }
+    Ok(match text {
+        Some(t) => FaultSeen::Reads(PathBuf::from(path), t.to_string()),
+        None => FaultSeen::Gone(PathBuf::from(path)),
+    })
+}
+
+/// Watches for a [`FaultSeen`]; the kernel log is read from where it stood at [`Watch::open`].
+struct Watch {
+    seen: FaultSeen,
+    kmsg: Option<std::fs::File>,
+}
+
+impl Watch {
+    fn open(seen: FaultSeen) -> Result<Watch> {
+        let kmsg = match &seen {
+            FaultSeen::Kmsg(_) => {
+                use std::io::{Seek, SeekFrom};
+                use std::os::unix::fs::OpenOptionsExt;
+                let mut f = std::fs::OpenOptions::new()
+                    .read(true)
+                    .custom_flags(libc::O_NONBLOCK)
+                    .open("/dev/kmsg")
+                    .context("--fault-seen kmsg: opening /dev/kmsg")?;
+                // SEEK_END on /dev/kmsg: only records logged from now on.
+                f.seek(SeekFrom::End(0)).context("--fault-seen kmsg: seeking /dev/kmsg")?;
+                Some(f)
+            }
+            _ => None,
+        };
+        Ok(Watch { seen, kmsg })
+    }
+
+    /// Whether the fault shows now (for the kernel log: in a record logged since the last call).
+    fn shows(&mut self) -> bool {
+        match (&self.seen, &mut self.kmsg) {
+            (FaultSeen::Gone(p), _) => !p.exists(),
+            (FaultSeen::Reads(p, t), _) => std::fs::read_to_string(p).is_ok_and(|v| v.trim() == t),
+            (FaultSeen::Kmsg(t), Some(f)) => {
+                use std::io::Read;
+                // One record per read; EAGAIN when none is left, EPIPE when records were lost
+                // (the next read goes on from the oldest kept).
+                let mut buf = [0u8; 8192];
+                loop {
+                    match f.read(&mut buf) {
+                        Ok(0) => return false,
+                        Ok(n) => {
+                            let rec = String::from_utf8_lossy(&buf[..n]);
+                            let msg = rec.split_once(';').map_or(&*rec, |(_, m)| m);
+                            if msg.contains(t.as_str()) {
+                                return true;
+                            }
+                        }
+                        Err(e) if e.raw_os_error() == Some(libc::EPIPE) => continue,
+                        Err(_) => return false,
+                    }
+                }
+            }
+            (FaultSeen::Kmsg(_), None) => false,
+        }
+    }
+}
+
 /// The fault, started: a shell command runs beside the watch; a signal has been delivered.
 enum Injected {
     Command(std::process::Child),
@@ -109,6 +202,9 @@ fn inject(a: &MeasureArgs) -> Result<Injected> {
 pub struct Reaction {
     /// The fault: the command, or "SIG<name> to <pid>".
     pub fault: String,
+    /// With --fault-seen: the fault command's start to the fault showing, ms (not part of the
+    /// reactions below, which count from the fault showing).
+    pub fault_seen_ms: Option<f64>,
     /// Fault to GPIO STOP, ms (None: not watched or not reached).
     pub gpio_ms: Option<f64>,
     /// Fault to CAN STOP, ms.
@@ -187,8 +283,15 @@ pub fn run(a: MeasureArgs) -> Result<()> {
             std::thread::sleep(Duration::from_millis(1));
         }
     }
+    let mut watch = a.fault_seen.clone().map(Watch::open).transpose()?;
+    if let Some(w) = &mut watch
+        && w.shows()
+    {
+        bail!("--fault-seen {:?} already shows before the fault: it cannot time it", w.seen);
+    }
     let t0 = kernel_monotonic_ns();
     let injected = inject(&a)?;
+    let mut seen_ns: Option<u64> = None;
     let (mut gpio_ms, mut can_ms, mut can_how, mut can_reason) = (None, None, None, None);
     let mut low_since: Option<u64> = None;
     // The wave's edges keep being followed across the fault: a stop is timed from its last edge.
@@ -196,6 +299,11 @@ pub fn run(a: MeasureArgs) -> Result<()> {
         let now = kernel_monotonic_ns();
         if ms(now - t0) > a.timeout_ms {
             break;
+        }
+        if let (Some(w), None) = (&mut watch, seen_ns)
+            && w.shows()
+        {
+            seen_ns = Some(now);
         }
         if let (Some(p), None) = (&a.gpio_value, gpio_ms) {
             let high = read_value(p)?;
@@ -230,9 +338,19 @@ pub fn run(a: MeasureArgs) -> Result<()> {
         } else {
             std::thread::sleep(Duration::from_millis(1));
         }
-        if (a.gpio_value.is_none() || gpio_ms.is_some()) && (listener.is_none() || can_ms.is_some()) {
+        if (a.gpio_value.is_none() || gpio_ms.is_some())
+            && (listener.is_none() || can_ms.is_some())
+            && (a.fault_seen.is_none() || seen_ns.is_some())
+        {
             break;
         }
+    }
+    let fault_seen_ms = seen_ns.map(|t| ms(t - t0));
+    if a.fault_seen.is_some() {
+        // From the fault showing on; a STOP that came before it (an output faster than the file
+        // system's view) counts as 0. A fault that never showed leaves nothing timed.
+        let rebase = |v: Option<f64>| Some((v? - fault_seen_ms?).max(0.0));
+        (gpio_ms, can_ms) = (rebase(gpio_ms), rebase(can_ms));
     }
     if let Injected::Command(mut child) = injected {
         let _ = child.wait();
@@ -241,7 +359,7 @@ pub fn run(a: MeasureArgs) -> Result<()> {
         (Some(sig), Some(pid)) => format!("SIG{} to {pid}", sig.name),
         _ => a.fault.unwrap_or_default(),
     };
-    let r = Reaction { fault, gpio_ms, can_ms, can_how, can_reason };
+    let r = Reaction { fault, fault_seen_ms, gpio_ms, can_ms, can_how, can_reason };
     if a.json {
         println!("{}", serde_json::to_string(&r)?);
     } else {
@@ -252,7 +370,7 @@ pub fn run(a: MeasureArgs) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::{Injected, MeasureArgs, WaveWatch, inject, parse_signal};
+    use super::{FaultSeen, Injected, MeasureArgs, Watch, WaveWatch, inject, parse_seen, parse_signal};
     use std::os::unix::process::ExitStatusExt;
 
     fn args(signal: &str, pid: i32) -> MeasureArgs {
@@ -260,6 +378,7 @@ mod tests {
             fault: None,
             signal: Some(parse_signal(signal).unwrap()),
             pid: Some(pid),
+            fault_seen: None,
             gpio_value: None,
             dynamic: false,
             hold_ms: 250.0,
@@ -269,6 +388,26 @@ mod tests {
             timeout_ms: 100.0,
             json: false,
         }
+    }
+
+    #[test]
+    fn fault_markers_are_a_path_that_goes_or_a_file_that_reads_a_text() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("operstate");
+        std::fs::write(&f, "unknown\n").unwrap();
+        let reads = parse_seen(&format!("{}=down", f.display())).unwrap();
+        assert_eq!(reads, FaultSeen::Reads(f.clone(), "down".into()));
+        let mut reads = Watch::open(reads).unwrap();
+        assert!(!reads.shows());
+        std::fs::write(&f, "down\n").unwrap();
+        assert!(reads.shows());
+        let mut gone = Watch::open(parse_seen(&f.display().to_string()).unwrap()).unwrap();
+        assert!(!gone.shows());
+        std::fs::remove_file(&f).unwrap();
+        assert!(gone.shows());
+        assert!(parse_seen("relative/path").unwrap_err().contains("absolute"));
+        assert_eq!(parse_seen("kmsg:vivid-000: disconnect").unwrap(), FaultSeen::Kmsg("vivid-000: disconnect".into()));
+        assert!(parse_seen("kmsg:").is_err());
     }
 
     #[test]

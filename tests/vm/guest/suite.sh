@@ -36,6 +36,9 @@ start_daemon() {
   return 1
 }
 stop_daemon() { kill "$PID" 2>/dev/null; wait "$PID" 2>/dev/null; }
+# After a kill measurement: if measure-reaction gave up before its signal (the outputs never showed
+# RUN), the daemon still runs and a plain wait would hang the suite.
+reap() { kill -9 "$PID" 2>/dev/null; wait "$PID" 2>/dev/null; }
 
 echo "INFO arch $ARCH, kernel $(uname -r), $(ls /dev/v4l/by-path | wc -l) cameras, gpio-sim chip '$CHIP' at $SIM"
 check "gpio-sim-chip-found-by-label $CHIP" sh -c "[ -n '$CHIP' ] && [ -f '$STOP_V' ]"
@@ -122,6 +125,8 @@ check "can-monitor-stream-valid $acc pairs" sh -c "[ '$acc' -ge 120 ] && grep -q
 
 # 3. SIGKILL: the kernel releases the lines (pull-down: STOP); the CAN receiver times out.
 part sigkill
+# What the kernel frees before it closes the daemon's files (and so releases the line): its memory.
+echo "MEASURE daemon_rss_before_sigkill_kib $(awk '/^VmRSS/{print $2}' /proc/$PID/status) KiB"
 # measure-reaction sends the signal itself (kill(2) right after its clock starts): no shell start-up
 # in the figure.
 timeout 40 $D measure-reaction --ready-timeout-s 15 --signal KILL --pid $PID --gpio-value $STOP_V --can vcan0 --json > /tmp/r.json 2>/dev/null
@@ -130,12 +135,26 @@ g=$(json_num /tmp/r.json gpio_ms); c=$(json_num /tmp/r.json can_ms)
 echo "MEASURE reaction_sigkill_gpio_ms $g ms"; echo "MEASURE reaction_sigkill_can_ms $c ms"
 check "sigkill-gpio-stop-within-50ms $g" within "$g" 0 50
 check "sigkill-can-timeout-within-150ms $c" within "$c" 0 150
-wait $PID 2>/dev/null
+reap
+
+# The same with the incident ring holding no frames (41 MiB less to free): how much of that
+# reaction is the kernel freeing the process's memory. Reported, not checked.
+part sigkill-small
+sed 's/^frames = true/frames = false/' /tmp/appliance.toml > /tmp/appliance-small.toml
+if start_daemon /tmp/appliance-small.toml; then
+  echo "MEASURE daemon_rss_small_kib $(awk '/^VmRSS/{print $2}' /proc/$PID/status) KiB"
+  timeout 40 $D measure-reaction --ready-timeout-s 15 --signal KILL --pid $PID --gpio-value $STOP_V --json > /tmp/r.json 2>/dev/null
+  echo "MEASURE reaction_sigkill_gpio_small_ms $(json_num /tmp/r.json gpio_ms) ms"
+  reap
+fi
 
 # 4. CAN interface down: a write error is an output fault, GPIO drops.
 part can-down
 start_daemon || fail "daemon-restart-1"
-timeout 40 $D measure-reaction --ready-timeout-s 15 --fault "ip link set vcan0 down" --gpio-value $STOP_V --json > /tmp/r.json 2>/dev/null
+# Timed from the link's going down (its operstate), not from ip's start-up.
+timeout 40 $D measure-reaction --ready-timeout-s 15 --fault "ip link set vcan0 down" --fault-seen /sys/class/net/vcan0/operstate=down \
+  --gpio-value $STOP_V --json > /tmp/r.json 2>/dev/null
+echo "INFO can-down $(cat /tmp/r.json)"
 g=$(json_num /tmp/r.json gpio_ms); echo "MEASURE reaction_can_down_gpio_ms $g ms"
 check "can-down-gpio-stop-within-60ms $g" within "$g" 0 60
 ip link set vcan0 up
@@ -172,7 +191,7 @@ if start_daemon /tmp/appliance-toggle.toml; then
   echo "INFO sigkill-toggle $(cat /tmp/r.json)"
   g=$(json_num /tmp/r.json gpio_ms); echo "MEASURE reaction_sigkill_toggle_wave_stops_ms $g ms"
   check "sigkill-toggle-wave-stops-within-100ms $g" within "$g" 0 100
-  wait $PID 2>/dev/null
+  reap
 else
   fail "daemon-toggle-restarts"
 fi
@@ -187,7 +206,9 @@ part unplug
 CAM0=/dev/v4l/by-path/platform-vivid.0-video-index0
 start_daemon || fail "daemon-restart-2"
 exec 3<"$CAM0"
-timeout 40 $D measure-reaction --ready-timeout-s 15 --fault "v4l2-ctl -d $CAM0 -c disconnect=1" \
+# Timed from the driver's own word (vivid logs "vivid-000: disconnect" as it cuts the node off;
+# the node stays in sysfs), not from v4l2-ctl's start-up.
+timeout 40 $D measure-reaction --ready-timeout-s 15 --fault "v4l2-ctl -d $CAM0 -c disconnect=1" --fault-seen "kmsg:vivid-000: disconnect" \
   --gpio-value $STOP_V --can vcan0 --json > /tmp/r.json 2>/dev/null
 echo "INFO unplug $(cat /tmp/r.json)"
 g=$(json_num /tmp/r.json gpio_ms); c=$(json_num /tmp/r.json can_ms)
@@ -225,5 +246,21 @@ echo "INFO record $(cat /tmp/rec.json)"
 rsets=$(json_num /tmp/rec.json sets); rbytes=$(bytes_of /tmp/rec/seg-*.hrcs)
 echo "MEASURE record_sets_in_3s $rsets sets"
 check "record-vivid-3s $rsets sets $rbytes bytes" sh -c "[ '${rsets:-0}' -ge 30 ] && [ $rbytes -ge $(( ${rsets:-0} * 3 * 320 * 180 * 3 )) ] && ! ls /tmp/rec/*.tmp 2>/dev/null"
+
+# 8. The real 2D stage on this kernel and libc: BlazePose on ONNX Runtime (the models and this
+# arch's libonnxruntime where the package puts them), two demo frames; tests/vm/run compares the
+# joints with the host's. Last, since the emulated CPU takes its time over the models.
+part pose2d
+rm -rf /tmp/rec /tmp/incidents  # the guest's RAM is its disk
+mkdir -p /usr/lib && cp -r /mnt/hrc-lib /usr/lib/hrc-guard && cp -r /mnt/img /tmp/img
+a=$(cut -d' ' -f1 /proc/uptime)
+HRC_GUARD_CACHE_DIR=/usr/lib/hrc-guard timeout 600 $D detect --images /tmp/img --json > /tmp/detect.json 2>/tmp/detect.err
+rc=$?
+cp /tmp/detect.json /mnt/detect-guest.json
+echo "MEASURE pose2d_detect_2_frames_s $(awk -v a="$a" -v b="$(cut -d' ' -f1 /proc/uptime)" 'BEGIN{printf "%.1f", b-a}') s"
+echo "MEASURE pose2d_guest_ms_median $(json_num /tmp/detect.json pose2d_ms_median) ms"
+tail -3 /tmp/detect.err | sed 's/^/INFO   detect: /'
+check "pose2d-blazepose-runs-in-guest rc=$rc" sh -c "[ $rc = 0 ] && grep -q '\"joints\":\[\[' /tmp/detect.json"
+
 echo "INFO daemon log tail:"; tail -5 $LOG | sed 's/^/INFO   /'
 part end
