@@ -9,9 +9,14 @@
 //! on cam03 in the same run, for comparison. Group `pose2d_multi_cpu` measures the calling thread's
 //! CPU time instead of wall time (the figure that holds on a loaded shared machine).
 //!
+//! Both groups run without the cap on landmark runs (`max_landmark_runs = 0`), so that they measure
+//! one run per person.
+//!
 //! Group `run_stage_4cams` is `hrc-guard run`'s 2D stage itself ([`BlazePose`]: one worker thread
 //! per camera, all four cameras' frames of one set estimated side by side): wall time per 4-camera
-//! frame set, the same frames in all four cameras, with 1, 2 and 3 people in each.
+//! frame set, the same frames in all four cameras, with 1, 2 and 3 people in each, without the cap
+//! (`_nocap`) and with `max_landmark_runs` = 1 or 2 (`_cap1`, `_cap2`; the cameras stagger whom
+//! they defer, as in `run`).
 
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -69,7 +74,7 @@ fn thread_cpu() -> Duration {
 }
 
 fn multi(c: &mut Criterion) {
-    let cfg = Pose2dConfig::default();
+    let cfg = Pose2dConfig { max_landmark_runs: 0, ..Pose2dConfig::default() };
     let sets = [
         ("1_person", there_and_back(frames("cam03"))),
         ("2_persons", there_and_back(frames("cam01"))),
@@ -130,15 +135,20 @@ fn multi(c: &mut Criterion) {
 
 /// `run`'s stage on 4 cameras showing the same frames, per frame set (wall time).
 fn run_stage(c: &mut Criterion) {
-    let cfg = Pose2dConfig::default();
+    let (one, two, three) =
+        (there_and_back(frames("cam03")), there_and_back(frames("cam01")), there_and_back(three_people()));
     let sets = [
-        ("1_person_each", there_and_back(frames("cam03"))),
-        ("2_persons_each", there_and_back(frames("cam01"))),
-        ("3_persons_each", there_and_back(three_people())),
+        ("1_person_each_nocap", &one, 0),
+        ("2_persons_each_nocap", &two, 0),
+        ("3_persons_each_nocap", &three, 0),
+        ("2_persons_each_cap1", &two, 1),
+        ("3_persons_each_cap1", &three, 1),
+        ("3_persons_each_cap2", &three, 2),
     ];
     let mut g = c.benchmark_group("run_stage_4cams");
     g.sample_size(10).measurement_time(Duration::from_secs(10)).warm_up_time(Duration::from_secs(2));
-    for (name, f) in &sets {
+    for (name, f, cap) in sets {
+        let cfg = Pose2dConfig { max_landmark_runs: cap, ..Pose2dConfig::default() };
         let (w, h) = (f[0].width, f[0].height);
         let cams: Vec<(String, String)> = (0..4).map(|k| (format!("cam{k}"), String::new())).collect();
         let shared = Shared::new(&cams, w, h);
@@ -146,7 +156,7 @@ fn run_stage(c: &mut Criterion) {
         let mut set = FrameSet { reference_ns: 0, members: [None; MAX_CAMERAS], count: 4, skew_ns: 0 };
         let mut out: [CameraPersons; MAX_CAMERAS] = std::array::from_fn(|_| CameraPersons::empty(0));
         let (mut i, mut persons, mut sets_done) = (0usize, 0usize, 0usize);
-        g.bench_function(*name, |b| {
+        g.bench_function(name, |b| {
             b.iter(|| {
                 let frame = &f[i % f.len()];
                 let ts = 1 + i as u64 * 33_333_333;

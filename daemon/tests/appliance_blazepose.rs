@@ -70,3 +70,36 @@ fn blazepose_stage_finds_the_participant_in_live_frames() {
     stage.detect(&set, &shared, &mut out);
     assert_eq!((out[0].persons.len(), out[0].dropped), (1, 1), "cam01 with max_persons = 1");
 }
+
+#[test]
+fn the_pipelines_urgent_hint_reaches_the_workers_and_lifts_the_cap_for_those_persons() {
+    let videos = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/pose2sim-demo/videos");
+    let mut v = VideoSource::open(&videos.join("cam01.mp4")).unwrap();
+    let (w, h) = (v.info().width, v.info().height);
+    let shared = Shared::new(&[("cam01".to_string(), "/dev/cam01".to_string())], w, h);
+    assert!(v.read_into(&mut shared.cameras[0].latest.lock().unwrap()).unwrap());
+    // One landmark run per frame on tracked persons; cam01 shows two people.
+    let cfg = Pose2dConfig { max_landmark_runs: 1, ..Pose2dConfig::default() };
+    let mut stage = BlazePose::load(&cfg, 1, w, h).expect("models provisioned (scripts/provision-models)");
+    let mut set = FrameSet { reference_ns: 1, members: [None; MAX_CAMERAS], count: 1, skew_ns: 0 };
+    let mut out: [CameraPersons; MAX_CAMERAS] = std::array::from_fn(|_| CameraPersons::empty(0));
+    let mut step = |stage: &mut BlazePose, k: u64| {
+        set.reference_ns = k;
+        set.members[0] = Some(Member { timestamp_ns: k, slot: 0 });
+        stage.detect(&set, &shared, &mut out);
+        (out[0].persons.len(), out[0].dropped)
+    };
+    assert_eq!(step(&mut stage, 1), (2, 0), "both new on the first frame");
+    // Newcomers run on every frame at first (so that the tracker can confirm them).
+    for k in 2..=hrc_guard::pose2d::multi::NEW_SLOT_FRAMES {
+        assert_eq!(step(&mut stage, k), (2, 0), "frame {k}: both still new");
+    }
+    assert_eq!(step(&mut stage, 10), (1, 0), "cap 1: one deferred, not dropped");
+    assert_eq!(step(&mut stage, 11), (1, 0));
+    // The pipeline says the reported person is near the robot: it and the other run (the other
+    // alone is within the cap).
+    stage.set_urgent(0, &[true]);
+    assert_eq!(step(&mut stage, 12), (2, 0), "urgent person over the cap");
+    stage.set_urgent(0, &[false, false]);
+    assert_eq!(step(&mut stage, 13), (1, 0), "hint withdrawn: the cap again");
+}

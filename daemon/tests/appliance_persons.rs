@@ -5,13 +5,21 @@
 //!
 //! The point of it: with the robot placed beside the bystander, a box that guards only the
 //! participant (`pose-associated`) runs the robot, and ours stops it, naming the bystander.
+//! And the pipeline tells the 2D stage which of each camera's persons fed a track near the robot
+//! (they are run on every frame whatever the stage's cap on landmark runs).
 
 mod appliance_common;
 
-use appliance_common::{Rig, guest_safety, rig_with};
+use appliance_common::{NAMES, Rig, guest_safety, rig_with, rig_with_stage};
+use calibration::RigSource;
 use hal::can::{Reason, WireState};
-use hrc_guard::safety::{Cause, Fault, SafetyConfig};
+use hrc_guard::appliance::frameset::FrameSet;
+use hrc_guard::appliance::shared::Shared;
+use hrc_guard::appliance::stage::{Pose2dStage, Recorded};
+use hrc_guard::safety::{Cause, Fault, MAX_CAMERAS, SafetyConfig};
+use hrc_guard::tracking::CameraPersons;
 use std::sync::atomic::Ordering::Relaxed;
+use std::sync::{Arc, Mutex};
 
 const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
 
@@ -103,4 +111,88 @@ fn a_robot_beside_the_bystander_stops_for_the_bystander_not_for_the_participant(
     let d = full.shared.decision.load();
     assert_eq!((d.state, d.reason), (WireState::Stop, Reason::OtherFault), "{tracks:?}");
     assert_eq!(full.run.decision().unwrap().cause, Some(Cause::Fault(Fault::TooManyPersons)));
+}
+
+/// Per appliance camera, the last urgent hint the pipeline gave the 2D stage, and whether any hint
+/// so far had a person marked.
+type Hints = Arc<Mutex<([Option<Vec<bool>>; MAX_CAMERAS], bool)>>;
+
+/// The replaying stage, keeping the pipeline's hints (allocates: a test probe, not the product).
+struct Watched {
+    inner: Recorded,
+    hints: Hints,
+}
+
+impl Pose2dStage for Watched {
+    fn name(&self) -> &'static str {
+        self.inner.name()
+    }
+    fn present(&self) -> bool {
+        self.inner.present()
+    }
+    fn detect(&mut self, set: &FrameSet, shared: &Shared, out: &mut [CameraPersons; MAX_CAMERAS]) {
+        self.inner.detect(set, shared, out)
+    }
+    fn set_urgent(&mut self, camera: usize, urgent: &[bool]) {
+        let mut h = self.hints.lock().unwrap();
+        h.0[camera] = Some(urgent.to_vec());
+        h.1 |= urgent.contains(&true);
+    }
+}
+
+fn watched_rig(dir: &std::path::Path, safety: SafetyConfig) -> (Rig, Hints) {
+    let hints: Hints = Arc::default();
+    let h = Arc::clone(&hints);
+    let r = rig_with_stage(dir.to_owned(), "pose", safety, 4, move |inner| Box::new(Watched { inner, hints: h }));
+    (r, hints)
+}
+
+#[test]
+fn the_2d_stage_is_told_which_persons_fed_a_track_near_the_robot() {
+    let _serial = appliance_common::serial();
+    let tmp = tempfile::tempdir().unwrap();
+    // Robot 20 m away: before their tracks are born the persons are urgent (not accounted for);
+    // once both are tracked nobody is, and every camera gets its hint, one entry per person.
+    let (mut far, hints) = watched_rig(&tmp.path().join("far"), guest_safety());
+    settle(&mut far, 30);
+    {
+        let h = hints.lock().unwrap();
+        assert!(h.1, "persons not yet tracked are urgent");
+        for c in 0..NAMES.len() {
+            let hint = h.0[c].as_ref().expect("a hint");
+            assert!(!hint.is_empty() && !hint.contains(&true), "camera {c}: nobody near a robot 20 m away {hint:?}");
+        }
+    }
+
+    // The robot beside the bystander, and "near" = within 1 m of its reach: the bystander (in the
+    // reach) is urgent in the two cameras that see them; the participant (~2.4 m from the reach)
+    // is not.
+    let tmp2 = tempfile::tempdir().unwrap();
+    let mut probe = rig_with(tmp2.path().join("p"), "pose", guest_safety(), 4);
+    let bystander = *settle(&mut probe, 30).iter().find(|t| t.1 == 2).expect("bystander track");
+    let text = std::fs::read_to_string(format!("{ROOT}/tests/vm/guest/safety.toml")).unwrap();
+    let near = text
+        .replace("low_confidence_within_m = 3.0", "low_confidence_within_m = 1.0")
+        .replace("base_m = [20.0, 0.0, 0.0]", &format!("base_m = [{}, {}, 0.0]", bystander.2[0], bystander.2[1]));
+    assert!(
+        !near.contains("low_confidence_within_m = 3.0") && !near.contains("[20.0, 0.0"),
+        "the guest config changed"
+    );
+    let (mut r, hints) = watched_rig(&tmp2.path().join("near"), SafetyConfig::from_toml_str(&near, "near").unwrap());
+    settle(&mut r, 30);
+    let rig = RigSource::parse(&format!("pose2sim:{ROOT}/data/pose2sim-demo/calibration/Calib_qualisys.toml"))
+        .unwrap()
+        .load()
+        .unwrap();
+    let tracker = r.run.tracker().unwrap();
+    let by = tracker.tracks().iter().filter(|t| t.is_live()).find(|t| t.views_used() == 2).expect("bystander track");
+    let h = hints.lock().unwrap();
+    for (c, name) in NAMES.iter().enumerate() {
+        let hint = h.0[c].as_ref().expect("a hint");
+        let marked: Vec<usize> = (0..hint.len()).filter(|&i| hint[i]).collect();
+        match by.view(rig.index_of_loose(name).unwrap()) {
+            Some(i) => assert_eq!(marked, [i as usize], "{name}: the bystander's person, only ({hint:?})"),
+            None => assert!(marked.is_empty(), "{name}: the participant is not near ({hint:?})"),
+        }
+    }
 }

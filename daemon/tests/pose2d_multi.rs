@@ -3,6 +3,10 @@
 //! of the same frames (`data/pose2sim-demo/pose/`) are the reference for where each of them is.
 //! Also: persons over `max_persons` are counted as dropped, reach the tracker as an overflow and
 //! stop the robot; `detect --max-persons --openpose-out` writes files that `eval fusion` tracks.
+//! The capped schedule (`max_landmark_runs`) on three people (cam01 with cam02's bystander pasted
+//! in, as in the benchmark): everyone reported in turn, nobody dropped or duplicated, the run count
+//! bounded, the cameras staggered, urgent persons on every frame, and no cap = every person on
+//! every frame.
 
 mod safety_common;
 
@@ -12,6 +16,7 @@ use calibration::RigSource;
 use hal::video::VideoSource;
 use hrc_guard::fusion::FusionConfig;
 use hrc_guard::io::openpose;
+use hrc_guard::pose2d::multi::NEW_SLOT_FRAMES;
 use hrc_guard::pose2d::{MultiPoseEstimator, Person, Pose2dConfig};
 use hrc_guard::safety::{DecisionInput, Fault, State};
 use hrc_guard::tracking::{CameraPersons, DoubtKind, Tracker, TrackerConfig, doubt_fault};
@@ -23,8 +28,12 @@ fn video(cam: &str) -> PathBuf {
 }
 
 fn estimator(max_persons: usize) -> MultiPoseEstimator {
-    let cfg = Pose2dConfig { max_persons, ..Pose2dConfig::default() };
-    MultiPoseEstimator::new(&cfg).expect("models and libonnxruntime (run scripts/provision-models)")
+    capped(max_persons, 0, 0)
+}
+
+fn capped(max_persons: usize, max_landmark_runs: usize, camera: usize) -> MultiPoseEstimator {
+    let cfg = Pose2dConfig { max_persons, max_landmark_runs, ..Pose2dConfig::default() };
+    MultiPoseEstimator::for_camera(&cfg, camera).expect("models and libonnxruntime (run scripts/provision-models)")
 }
 
 /// Median pixel distance over the joints both report (BlazePose confidence >= 0.3).
@@ -131,6 +140,12 @@ fn bad_max_persons_is_an_error_naming_it() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains("max_persons") && err.contains("1..=8"), "{err}");
     }
+    let v = video("cam01");
+    let out =
+        hrc(&["detect", "--video", v.to_str().unwrap(), "--max-persons", "4", "--max-landmark-runs", "9", "--json"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("max_landmark_runs = 9") && err.contains("0 = no cap"), "{err}");
 }
 
 #[test]
@@ -192,4 +207,207 @@ fn detect_writes_openpose_files_that_eval_fusion_tracks() {
     // The bystander, seen by cam01 and cam02, is at most one more track, metres away.
     assert!(tracks.len() <= 2, "{m}");
     assert!(tracks.iter().all(|t| t["id"] == part[0]["id"] || t["ref_distance_median_mm"].as_f64().unwrap() > 1000.0));
+}
+
+fn decoded(cam: &str, n: usize) -> Vec<hal::frame::Frame> {
+    let mut src = VideoSource::open(&video(cam)).unwrap();
+    let mut out = Vec::with_capacity(n);
+    let mut f = src.new_frame();
+    while out.len() < n && src.read_into(&mut f).unwrap() {
+        out.push(f.clone());
+    }
+    out
+}
+
+/// Three people: cam01 (participant and bystander) with cam02's bystander (x 720..880, y 430..930
+/// px) pasted onto cam01's empty right-hand wall at x 900, frame by frame (as the benchmark does:
+/// no bundled video shows three people steadily).
+fn three_people(n: usize) -> Vec<hal::frame::Frame> {
+    let (mut a, b) = (decoded("cam01", n), decoded("cam02", n));
+    for (fa, fb) in a.iter_mut().zip(&b) {
+        let (wa, wb) = (fa.width as usize * 3, fb.width as usize * 3);
+        for y in 430..930 {
+            fa.rgb[y * wa + 900 * 3..y * wa + 1060 * 3].copy_from_slice(&fb.rgb[y * wb + 720 * 3..y * wb + 880 * 3]);
+        }
+    }
+    a
+}
+
+/// Median joint distance between two persons over the joints both are confident of, px.
+fn median_between(p: &Person, q: &Person) -> f64 {
+    let mut d: Vec<f64> = p
+        .joints
+        .iter()
+        .zip(&q.joints)
+        .filter(|(a, b)| a.confidence >= 0.3 && b.confidence >= 0.3)
+        .map(|(a, b)| (a.x_px - b.x_px).hypot(a.y_px - b.y_px))
+        .collect();
+    if d.len() < 6 {
+        return f64::INFINITY;
+    }
+    d.sort_by(f64::total_cmp);
+    d[d.len() / 2]
+}
+
+/// Which reference person (the uncapped estimator's, same frame) each person is: the nearest,
+/// within 30 px; panics naming the frame otherwise.
+fn identify(persons: &[Person], reference: &[Person], frame: usize) -> Vec<usize> {
+    persons
+        .iter()
+        .map(|p| {
+            let (k, d) = reference
+                .iter()
+                .enumerate()
+                .map(|(k, q)| (k, median_between(p, q)))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .expect("a reference person");
+            assert!(d < 30.0, "frame {frame}: a person {d:.1} px from every uncapped one");
+            k
+        })
+        .collect()
+}
+
+const SCHEDULE_FRAMES: usize = 24;
+
+/// The uncapped estimator on one frame: its persons, and what the detector's finds cost (landmark
+/// runs on them, merges: a tile can show half a body, whose skeleton is merged into the person).
+struct Uncapped {
+    persons: Vec<Person>,
+    find_runs: u64,
+    merged: u64,
+}
+
+/// The uncapped estimator per frame (every tracked person run on every frame), after checking
+/// that it tracks the three people throughout.
+fn uncapped(frames: &[hal::frame::Frame]) -> Vec<Uncapped> {
+    let mut est = capped(4, 0, 0);
+    let mut out = Vec::new();
+    for (i, f) in frames.iter().enumerate() {
+        let tracked = est.tracked();
+        let c0 = est.counters();
+        let persons = est.estimate(f).unwrap().to_vec();
+        let c = est.counters();
+        assert_eq!(persons.len(), 3, "frame {i}: the three people, uncapped");
+        assert_eq!(c.tracked_runs - c0.tracked_runs, tracked as u64, "frame {i}: no cap runs every tracked ROI");
+        assert_eq!((est.deferred(), c.lost), (0, 0));
+        let find_runs = (c.landmark_runs - c0.landmark_runs) - (c.tracked_runs - c0.tracked_runs);
+        out.push(Uncapped { persons, find_runs, merged: c.merged - c0.merged });
+    }
+    assert_eq!(est.counters().deferred, 0);
+    out
+}
+
+#[test]
+fn a_cap_reports_everyone_in_turn_without_dropping_or_duplicating_anyone() {
+    let frames = three_people(SCHEDULE_FRAMES);
+    let reference = uncapped(&frames);
+    // A cap the three people never reach changes nothing: the same persons, bit for bit.
+    let mut est = capped(4, 3, 1);
+    for (i, f) in frames.iter().enumerate() {
+        assert_eq!(est.estimate(f).unwrap(), &reference[i].persons[..], "frame {i}: cap 3 with 3 people");
+    }
+    assert_eq!(est.counters().deferred, 0);
+
+    for cap in [1usize, 2] {
+        let every = 3usize.div_ceil(cap); // each person reported at least every `every` frames
+        let mut est = capped(4, cap, 0);
+        let mut last_seen = [0usize; 3];
+        let mut first_serials = Vec::new();
+        for (i, f) in frames.iter().enumerate() {
+            let c0 = est.counters();
+            let persons = est.estimate(f).unwrap().to_vec();
+            let c = est.counters();
+            let serials = est.serials().to_vec();
+            let runs = c.tracked_runs - c0.tracked_runs;
+            if i == 0 {
+                // Everyone is new on the first frame: their first runs are the detector's finds.
+                assert_eq!(persons.len(), 3, "cap {cap}: frame 0");
+                first_serials = serials.clone();
+            } else if (i as u64) < NEW_SLOT_FRAMES {
+                // Newcomers run on every frame over the cap, so that the tracker can confirm them.
+                assert_eq!((runs, persons.len()), (3, 3), "cap {cap}, frame {i}: newcomers");
+            } else {
+                assert!(runs <= cap as u64, "cap {cap}, frame {i}: {runs} runs on tracked persons");
+                assert_eq!(runs as usize, persons.len(), "cap {cap}, frame {i}: every run reported");
+                assert_eq!(c.deferred - c0.deferred, 3 - runs, "cap {cap}, frame {i}: the others deferred");
+                // A deferred person found by the detector is known (no landmark run, or merged):
+                // the detector's finds cost no more than without the cap.
+                let (finds, merged) = (c.landmark_runs - c0.landmark_runs - runs, c.merged - c0.merged);
+                let r = &reference[i];
+                assert!(finds <= r.find_runs, "cap {cap}, frame {i}: {finds} runs on finds, uncapped {}", r.find_runs);
+                assert!(merged <= r.merged, "cap {cap}, frame {i}: {merged} merged, uncapped {}", r.merged);
+            }
+            // Nobody dropped or lost because of the deferral; no newcomer for a deferred person
+            // (the serials are the first frame's), nobody twice.
+            assert_eq!(est.tracked(), 3, "cap {cap}, frame {i}: all three still tracked");
+            assert_eq!((est.dropped(), c.dropped, c.lost), (0, 0, 0), "cap {cap}, frame {i}: {c:?}");
+            assert!(serials.iter().all(|s| first_serials.contains(s)), "cap {cap}, frame {i}: {serials:?}");
+            let ids = identify(&persons, &reference[i].persons, i);
+            let mut unique = ids.clone();
+            unique.sort();
+            unique.dedup();
+            assert_eq!(unique.len(), ids.len(), "cap {cap}, frame {i}: a person reported twice {ids:?}");
+            for k in ids {
+                last_seen[k] = i;
+            }
+            for (k, &seen) in last_seen.iter().enumerate() {
+                assert!(i - seen < every, "cap {cap}, frame {i}: person {k} last reported on frame {seen}");
+            }
+        }
+        let capped_frames = SCHEDULE_FRAMES - NEW_SLOT_FRAMES as usize;
+        assert_eq!(est.counters().deferred, (capped_frames * (3 - cap)) as u64, "cap {cap}");
+    }
+}
+
+#[test]
+fn cameras_stagger_whom_they_defer_so_everyone_has_views_on_every_set() {
+    let frames = three_people(SCHEDULE_FRAMES);
+    let reference = uncapped(&frames);
+    // Four cameras showing the same frames, cap 2 of 3: each camera defers one person per frame.
+    let mut cams: Vec<MultiPoseEstimator> = (0..4).map(|c| capped(4, 2, c)).collect();
+    for (i, f) in frames.iter().enumerate() {
+        let mut views = [0usize; 3];
+        for est in cams.iter_mut() {
+            let persons = est.estimate(f).unwrap().to_vec();
+            for k in identify(&persons, &reference[i].persons, i) {
+                views[k] += 1;
+            }
+        }
+        // Without the stagger every camera would defer the same person: 0 views of them.
+        assert!(views.iter().all(|&v| v >= 2), "frame {i}: views per person {views:?}");
+    }
+}
+
+#[test]
+fn an_urgent_person_is_run_on_every_frame_over_the_cap() {
+    let frames = three_people(SCHEDULE_FRAMES);
+    let reference = uncapped(&frames);
+    let mut est = capped(4, 1, 0);
+    let mut last_seen = [0usize; 3];
+    let mut urgent_id = None;
+    for (i, f) in frames.iter().enumerate() {
+        let c0 = est.counters();
+        let persons = est.estimate(f).unwrap().to_vec();
+        let c = est.counters();
+        let ids = identify(&persons, &reference[i].persons, i);
+        if i as u64 >= NEW_SLOT_FRAMES {
+            let (runs, urgent_runs) = (c.tracked_runs - c0.tracked_runs, c.urgent_runs - c0.urgent_runs);
+            assert_eq!(urgent_runs, 1, "frame {i}: the urgent person");
+            assert!(runs <= 1 + urgent_runs, "frame {i}: {runs} runs, cap 1 + {urgent_runs} urgent");
+            let u = urgent_id.unwrap();
+            assert!(ids.contains(&u), "frame {i}: the urgent person {u} not reported ({ids:?})");
+        }
+        for &k in &ids {
+            last_seen[k] = i;
+        }
+        // The other two share the cap: each at least every 2 frames.
+        for (k, &seen) in last_seen.iter().enumerate() {
+            assert!(i - seen < 2, "frame {i}: person {k} last reported on frame {seen}");
+        }
+        // The pipeline's hint: the person reported first on frame 0 is near the robot from now on.
+        let u = *urgent_id.get_or_insert(ids[0]);
+        let hint: Vec<bool> = ids.iter().map(|&k| k == u).collect();
+        est.set_urgent(&hint);
+        assert_eq!(est.tracked(), 3, "frame {i}");
+    }
 }

@@ -5,6 +5,10 @@
 //! workers, and waits for all of them: the cameras' inference runs side by side on the box's cores
 //! instead of one after another (on 2 cores about half the wall time of a sequential stage).
 //!
+//! Each worker's estimator caps its landmark runs per frame (`[pose2d] max_landmark_runs`, staggered
+//! by camera index), and the pipeline's urgent hint ([`Pose2dStage::set_urgent`]: persons near the
+//! robot) travels in the worker's slot to its estimator before the next frame.
+//!
 //! Hand-off is a mutex and a condition variable per worker (no channel, no allocation per set). A
 //! worker that reports an inference error, or does not answer within [`WORKER_TIMEOUT`], ends the
 //! stage: it reports itself absent from then on and the engine holds STOP (model_missing).
@@ -19,7 +23,7 @@ use hal::frame::Frame;
 use crate::pose2d::multi::MultiPoseEstimator;
 use crate::pose2d::runtime::Pose2dConfig;
 use crate::safety::MAX_CAMERAS;
-use crate::tracking::CameraPersons;
+use crate::tracking::{CameraPersons, MAX_PERSONS_PER_CAMERA};
 
 use super::frameset::FrameSet;
 use super::shared::Shared;
@@ -43,6 +47,9 @@ struct Slot {
     job: Job,
     frame: Frame,
     persons: CameraPersons,
+    /// The pipeline's urgent hint for the last frame's persons, the first `urgent_len` of them.
+    urgent: [bool; MAX_PERSONS_PER_CAMERA],
+    urgent_len: usize,
 }
 
 struct Worker {
@@ -64,6 +71,7 @@ fn work(c: usize, w: Arc<Worker>, mut est: MultiPoseEstimator) {
             Job::Quit => return,
             Job::Run(ts) => {
                 let s = &mut *slot;
+                est.set_urgent(&s.urgent[..s.urgent_len]);
                 slot.job = match est.estimate(&s.frame) {
                     Ok(_) => {
                         est.write_into(ts, &mut s.persons);
@@ -97,18 +105,22 @@ impl std::fmt::Debug for BlazePose {
 
 impl BlazePose {
     /// Loads the models once per camera and starts the workers; `width` x `height` is the capture
-    /// size; up to `cfg.max_persons` persons per camera get a landmark run each.
+    /// size; up to `cfg.max_persons` persons are tracked per camera, at most
+    /// `cfg.max_landmark_runs` of them run per frame (plus the urgent ones).
     pub fn load(cfg: &Pose2dConfig, cameras: usize, width: u32, height: u32) -> Result<BlazePose> {
         let mut workers = Vec::with_capacity(cameras);
         let mut threads = Vec::with_capacity(cameras);
         let cfg = &cfg.for_cameras(cameras);
         for c in 0..cameras {
-            let est = MultiPoseEstimator::new(cfg).with_context(|| format!("2D stage: BlazePose for camera {c}"))?;
+            let est = MultiPoseEstimator::for_camera(cfg, c)
+                .with_context(|| format!("2D stage: BlazePose for camera {c}"))?;
             let w = Arc::new(Worker {
                 slot: Mutex::new(Slot {
                     job: Job::Idle,
                     frame: Frame::new(width, height),
                     persons: CameraPersons::empty(0),
+                    urgent: [false; MAX_PERSONS_PER_CAMERA],
+                    urgent_len: 0,
                 }),
                 cv: Condvar::new(),
             });
@@ -148,6 +160,13 @@ impl Pose2dStage for BlazePose {
     }
     fn present(&self) -> bool {
         !self.failed
+    }
+    fn set_urgent(&mut self, camera: usize, urgent: &[bool]) {
+        let Some(w) = self.workers.get(camera) else { return };
+        let mut slot = w.lock();
+        let n = urgent.len().min(MAX_PERSONS_PER_CAMERA);
+        slot.urgent[..n].copy_from_slice(&urgent[..n]);
+        slot.urgent_len = n;
     }
     fn detect(&mut self, set: &FrameSet, shared: &Shared, out: &mut [CameraPersons; MAX_CAMERAS]) {
         reset_all(set, out);

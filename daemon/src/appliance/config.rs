@@ -81,6 +81,11 @@ pub struct Pose2dConfig {
     /// More found are counted, and one near the robot is a STOP (too_many_persons).
     #[serde(default)]
     pub max_persons: Option<usize>,
+    /// For "blazepose": most landmark runs on tracked persons per camera frame (default 2; 0 = no
+    /// cap). Over it the persons take turns (the longest unseen first), except those near the
+    /// robot, who run on every frame.
+    #[serde(default)]
+    pub max_landmark_runs: Option<usize>,
     /// For "blazepose": every this many frames the detector looks for newcomers in one more
     /// square of the frame (default 5; 0 = only when someone is lost or nobody is tracked).
     #[serde(default)]
@@ -102,6 +107,7 @@ impl Pose2dConfig {
             onnxruntime: self.onnxruntime.clone(),
             models_dir: self.models_dir.clone(),
             max_persons: self.max_persons.unwrap_or(d.max_persons),
+            max_landmark_runs: self.max_landmark_runs.unwrap_or(d.max_landmark_runs),
             detect_every_frames: self.detect_every_frames.unwrap_or(d.detect_every_frames),
             detector_tile_px: self.detector_tile_px.unwrap_or(d.detector_tile_px),
             intra_threads: self.intra_threads.unwrap_or(d.intra_threads),
@@ -355,6 +361,11 @@ mod tests {
         assert!(e.contains("a.toml") && e.contains("pose2d.max_persons = 9"), "{e}");
         let e = load("[pose2d]\nstage = \"absent\"\n[fusion]\nmax_tracks = 0\n").unwrap_err().to_string();
         assert!(e.contains("fusion.max_tracks = 0"), "{e}");
+        assert_eq!(c.pose2d.runtime().max_landmark_runs, 2, "default");
+        let c = load("[pose2d]\nstage = \"absent\"\nmax_landmark_runs = 0\n").unwrap();
+        assert_eq!(c.pose2d.runtime().max_landmark_runs, 0);
+        let e = load("[pose2d]\nstage = \"absent\"\nmax_landmark_runs = 9\n").unwrap_err().to_string();
+        assert!(e.contains("pose2d.max_landmark_runs = 9"), "{e}");
         let e = load("[pose2d]\nstage = \"absent\"\ndetector_tile_px = 64\n").unwrap_err().to_string();
         assert!(e.contains("pose2d.detector_tile_px = 64"), "{e}");
     }

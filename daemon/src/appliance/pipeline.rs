@@ -1,7 +1,9 @@
 //! The pipeline thread: frame events -> frame sets -> 2D stage (every person per camera) ->
 //! tracker (cross-view association, one particle filter and one activity window per person) ->
 //! safety engine (the most restrictive over all persons, plus the tracker's doubts: a person it
-//! cannot account for near the robot stops it) -> published decision. It decides on every new set
+//! cannot account for near the robot stops it) -> published decision. After the tracker, the 2D
+//! stage is told which of each camera's persons fed a track near the robot (or no track), so that
+//! its cap on landmark runs never makes that person wait. It decides on every new set
 //! and, when no set comes, at least once a frame period with the health it sees (so a dead camera
 //! reaches the engine as `camera_stale`). After start-up it allocates nothing.
 
@@ -16,7 +18,7 @@ use hal::clock::kernel_monotonic_ns;
 use crate::safety::{
     CameraHealth, Cause, Decision, DecisionInput, Engine, Fault, MAX_CAMERAS, PersonInput, RobotState, StageHealth,
 };
-use crate::tracking::{CameraPersons, MAX_TRACKS, Tracker, doubt_fault};
+use crate::tracking::{CameraPersons, MAX_PERSONS_PER_CAMERA, MAX_TRACKS, Tracker, doubt_fault, urgent_persons};
 
 use super::capture::FrameEvent;
 use super::frameset::Assembler;
@@ -77,6 +79,8 @@ pub struct Running {
     poses: [CameraPersons; MAX_CAMERAS],
     /// Per rig camera: what the tracker is given.
     rig_frame: Vec<CameraPersons>,
+    /// Per appliance camera: which of its persons fed a track near the robot (the 2D stage's hint).
+    urgent: [bool; MAX_PERSONS_PER_CAMERA],
     persons: heapless::Vec<PersonInput, MAX_TRACKS>,
     doubt: Option<Fault>,
     doubt_logged: Option<Instant>,
@@ -112,6 +116,7 @@ impl Pipeline {
             assembler: Assembler::new(n, self.tolerance_ns),
             poses: std::array::from_fn(|_| CameraPersons::empty(0)),
             rig_frame: vec![CameraPersons::empty(0); rig_cameras],
+            urgent: [false; MAX_PERSONS_PER_CAMERA],
             persons: heapless::Vec::new(),
             doubt: None,
             doubt_logged: None,
@@ -192,6 +197,15 @@ impl Running {
                         "tracker: a person it cannot account for, away from the robot (no stop)"
                     );
                     self.doubt_logged = Some(Instant::now());
+                }
+                // Persons near the robot, or not yet accounted for, are looked at on every frame,
+                // whatever the 2D stage's cap.
+                for (c, &r) in rig_idx.iter().enumerate().take(n) {
+                    if set.members[c].is_some() {
+                        let k = self.poses[c].persons.len().min(MAX_PERSONS_PER_CAMERA);
+                        urgent_persons(self.p.engine.config(), tracker.tracks(), r, &mut self.urgent[..k]);
+                        self.p.stage.set_urgent(c, &self.urgent[..k]);
+                    }
                 }
                 tracker.persons(&mut self.persons);
                 shared.persons.store(self.persons.len() as u64, Relaxed);

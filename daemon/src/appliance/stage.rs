@@ -38,6 +38,10 @@ pub trait Pose2dStage: Send {
     /// timestamp (others: reset, no person). May read the cameras' latest frames from `shared`.
     /// Must not allocate.
     fn detect(&mut self, set: &FrameSet, shared: &Shared, out: &mut [CameraPersons; MAX_CAMERAS]);
+    /// The pipeline's hint after a set: camera `camera`'s persons of the last `detect` (by index
+    /// into `out[camera]`) that the tracker puts near the robot, to be looked at on every frame
+    /// whatever the stage's schedule. Stages without a schedule ignore it. Must not allocate.
+    fn set_urgent(&mut self, _camera: usize, _urgent: &[bool]) {}
 }
 
 /// Resets every camera's list: members at their timestamps, the others at 0.

@@ -37,6 +37,11 @@ pub struct DetectArgs {
     /// (whole frame or tile) at a time (0 = only when a person is lost); default from the config (5).
     #[arg(long, requires = "max_persons")]
     pub detect_every: Option<u32>,
+    /// With --max-persons: at most this many tracked persons get a landmark run per frame (0 = no
+    /// cap); over it they take turns and a person not run on a frame is not in that frame's output
+    /// (default from the config: 2).
+    #[arg(long, requires = "max_persons")]
+    pub max_landmark_runs: Option<usize>,
     /// Also write OpenPose JSON (BODY_25B layout, every person found) to <dir>/<video stem>_json/,
     /// one file per frame, readable by `eval fusion --detections openpose:<dir>`.
     #[arg(long, requires = "max_persons")]

@@ -42,7 +42,10 @@ pub fn run(a: DetectArgs) -> Result<()> {
     if let Some(n) = a.detect_every {
         cfg.detect_every_frames = n;
     }
-    cfg.validate().map_err(|e| anyhow::anyhow!("--max-persons/--detect-every: {e}"))?;
+    if let Some(n) = a.max_landmark_runs {
+        cfg.max_landmark_runs = n;
+    }
+    cfg.validate().map_err(|e| anyhow::anyhow!("--max-persons/--detect-every/--max-landmark-runs: {e}"))?;
     let mut source = Source::open(a.video.as_ref(), a.images.as_ref())?;
     let src_path = a.video.as_ref().or(a.images.as_ref()).context("give --video or --images")?;
     let stem = src_path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "camera".into());
@@ -85,16 +88,22 @@ pub fn run(a: DetectArgs) -> Result<()> {
             );
         }
         let people: Vec<serde_json::Value> = persons.iter().map(|p| joints_json(Some(p))).collect();
-        frames
-            .push(serde_json::json!({"index": frame.image().sequence(), "persons": people, "dropped": est.dropped()}));
+        frames.push(serde_json::json!({
+            "index": frame.image().sequence(),
+            "persons": people,
+            "dropped": est.dropped(),
+            "deferred": est.deferred(),
+        }));
     }
     bar.finish_and_clear();
     let c = est.counters();
     tracing::info!(
-        "{} frames, {} detector runs, {} landmark runs, {} persons reported (most {} in a frame), {} dropped over the maximum; pose2d {:.1} ms per frame (mean)",
+        "{} frames, {} detector runs, {} landmark runs ({} on tracked persons), {} deferred by the cap, {} persons reported (most {} in a frame), {} dropped over the maximum; pose2d {:.1} ms per frame (mean)",
         c.frames,
         c.detector_runs,
         c.landmark_runs,
+        c.tracked_runs,
+        c.deferred,
         c.persons,
         c.max_persons_in_frame,
         c.dropped,
@@ -106,11 +115,14 @@ pub fn run(a: DetectArgs) -> Result<()> {
             "mode": "multi_person",
             "max_persons": cfg.max_persons,
             "detect_every_frames": cfg.detect_every_frames,
+            "max_landmark_runs": cfg.max_landmark_runs,
             "width": frame.image().width(),
             "height": frame.image().height(),
             "joint_names": crate::skeleton::Joint::ALL.iter().map(|j| j.name()).collect::<Vec<_>>(),
             "detector_runs": c.detector_runs,
             "landmark_runs": c.landmark_runs,
+            "tracked_landmark_runs": c.tracked_runs,
+            "deferred": c.deferred,
             "persons_reported": c.persons,
             "max_persons_in_frame": c.max_persons_in_frame,
             "frames_by_person_count": histogram,

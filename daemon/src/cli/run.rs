@@ -135,9 +135,10 @@ pub fn load_stage(
             let pcfg = cfg.pose2d.runtime();
             tracing::info!(
                 max_persons = pcfg.max_persons,
+                max_landmark_runs = pcfg.max_landmark_runs,
                 detect_every_frames = pcfg.detect_every_frames,
                 detector_tile_px = pcfg.detector_tile_px,
-                "2D stage: BlazePose, every person per camera (one landmark run each)"
+                "2D stage: BlazePose, every person per camera (landmark runs capped per frame; persons near the robot on every frame)"
             );
             Box::new(BlazePose::load(&pcfg, names.len(), cfg.capture.width, cfg.capture.height)?)
         }

@@ -1,23 +1,38 @@
 //! Several people per camera: the detector's whole list, not just its best, each person with its
-//! own tracked ROI. Per frame, every tracked ROI gets one landmark run (its next ROI comes from
-//! this frame's auxiliary landmarks, as in single-person tracking); two tracked persons whose
-//! joints converged onto the same body, or a skeleton fitted onto a piece of another body, are
-//! merged into the older one.
+//! own tracked ROI, and the schedule of landmark runs over them. A tracked ROI's landmark run
+//! gives this frame's person and its next ROI (from this frame's auxiliary landmarks, as in
+//! single-person tracking); two tracked persons whose joints converged onto the same body, or a
+//! skeleton fitted onto a piece of another body, are merged into the older one.
+//!
+//! Landmark runs per frame are capped (`max_landmark_runs`, 0 = no cap): the landmark model is
+//! most of the stage's cost (one run per person), so without a cap the frame's cost grows with the
+//! number of people in view. When more persons are tracked than the cap, [`select_runs`] picks
+//! the slots whose last run is oldest (staleness round-robin; ties by the track's age, rotated by
+//! the camera's index so that the cameras of a rig do not all skip the same person on the same
+//! frame), and a slot waits at most `ceil(tracked / cap) - 1` frames. A deferred slot keeps its ROI
+//! and stays tracked: it is not reported on that frame (the 3D tracker gets one view fewer of that
+//! person), a detection centred on its ROI is still that person, and a person run this frame that
+//! is the same body as an older deferred slot's last pose is merged into it. Slots the pipeline
+//! marks urgent ([`MultiPoseEstimator::set_urgent`]: a person near the robot, or one the tracker
+//! has not accounted for) are run on every frame over the cap, and so is a slot on its first
+//! [`NEW_SLOT_FRAMES`] frames (the tracker confirms a person seen in consecutive sets); the cap
+//! bounds the others.
 //!
 //! The detector looks at "squares": the whole frame (letterboxed, as the single-person path) and
 //! a grid of tiles of `detector_tile_px` (a person at the back of the room is too small for the
 //! detector in the whole 1080x1920 frame: the Pose2Sim demo's bystander is found only in a tile).
-//! On the first frame (and after [`MultiPoseEstimator::reset`]) it runs on every square. When nobody is tracked or a tracked person was lost on this frame, it runs on the whole frame
-//! and one tile in turn; otherwise every `detect_every_frames` frames on one square in turn (the
-//! whole frame every other time), so that no frame costs more than its landmark runs plus two
-//! detector runs. A detection centred on an already reported person's ROI is that person. New
-//! persons get landmark runs while fewer than `max_persons` are reported; detections beyond that
+//! On the first frame (and after [`MultiPoseEstimator::reset`]) it runs on every square. When
+//! nobody is tracked or a tracked person was lost on this frame, it runs on the whole frame and one
+//! tile in turn; otherwise every `detect_every_frames` frames on one square in turn (the whole
+//! frame every other time), so that no frame costs more than its landmark runs plus two detector
+//! runs. A detection centred on a tracked person's ROI (reported or deferred) is that person. New
+//! persons get landmark runs while fewer than `max_persons` are tracked; detections beyond that
 //! are counted as dropped and stay counted until their square is looked at again, which the
 //! tracker turns into an `Overflow` doubt (someone is in view whom nobody looks at: STOP).
 //!
 //! Every buffer is sized at start-up (slots and output lists hold `max_persons`, the detection list
-//! holds [`DETECTIONS_CAPACITY`], the per-square counts [`MAX_SQUARES`]); what ONNX Runtime
-//! allocates inside `Session::run` is its own.
+//! holds [`DETECTIONS_CAPACITY`], the per-square counts [`MAX_SQUARES`], the schedule's scratch
+//! [`MAX_PERSONS_PER_CAMERA`]); what ONNX Runtime allocates inside `Session::run` is its own.
 
 use hal::frame::Image;
 
@@ -43,6 +58,11 @@ const SAME_BODY_JOINT_FRAC: f64 = 0.08;
 const PART_OF_JOINT_FRAC: f64 = 0.8;
 /// "On a bone": within this fraction of the larger body's size (joint box diagonal).
 const PART_OF_BONE_FRAC: f64 = 0.05;
+/// A slot is run on every frame, over the cap, for this many frames after the detector found it:
+/// the tracker confirms a person only once seen in 2 consecutive frame sets by >= 2 cameras, so a
+/// newcomer run every other frame would stay an unconfirmed doubt (a STOP near the robot); 3 also
+/// leaves a frame of slack.
+pub const NEW_SLOT_FRAMES: u64 = 3;
 /// Joints below this confidence are not compared.
 const JOINT_MIN_CONFIDENCE: f64 = 0.3;
 
@@ -65,6 +85,13 @@ pub struct MultiCounters {
     pub merged: u64,
     /// Detections over `max_persons`, summed over frames.
     pub dropped: u64,
+    /// Landmark runs on tracked ROIs (the rest of `landmark_runs` are on the detector's finds).
+    pub tracked_runs: u64,
+    /// Of those, runs of slots marked urgent or new (run over the cap).
+    pub urgent_runs: u64,
+    /// Tracked slots not run on a frame because of the cap, summed over frames (they stay
+    /// tracked; not `dropped`).
+    pub deferred: u64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -73,12 +100,22 @@ struct Slot {
     next_roi: Roi,
     /// Per-camera serial number of this tracked ROI (older = smaller), kept on merges.
     serial: u64,
+    /// Frame number (`counters.frames`) of its last landmark run.
+    last_run: u64,
+    /// The person that run gave (compared with while the slot is deferred, for merges).
+    last: Person,
+    /// Run on every frame, over the cap (the pipeline's hint: near the robot).
+    urgent: bool,
+    /// Frame number on which the detector found it.
+    found: u64,
 }
 
 /// BlazePose for several people on one camera's frames.
 pub struct MultiPoseEstimator {
     est: PoseEstimator,
     max_persons: usize,
+    max_landmark_runs: usize,
+    camera_offset: usize,
     detect_every_frames: u32,
     detector_tile_px: u32,
     slots: Vec<Slot>,
@@ -87,6 +124,7 @@ pub struct MultiPoseEstimator {
     person_serials: Vec<u64>,
     next_serial: u64,
     dropped: u8,
+    deferred: usize,
     held_dropped: Vec<u8>,
     lost_rotation: usize,
     periodic_rotation: u64,
@@ -98,6 +136,8 @@ impl std::fmt::Debug for MultiPoseEstimator {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("MultiPoseEstimator")
             .field("max_persons", &self.max_persons)
+            .field("max_landmark_runs", &self.max_landmark_runs)
+            .field("camera_offset", &self.camera_offset)
             .field("detect_every_frames", &self.detect_every_frames)
             .field("tracked", &self.slots.len())
             .field("counters", &self.counters)
@@ -107,14 +147,24 @@ impl std::fmt::Debug for MultiPoseEstimator {
 
 impl MultiPoseEstimator {
     /// Loads the models (as [`PoseEstimator::new`]) and sizes every buffer for
-    /// `cfg.max_persons` (1..=[`MAX_PERSONS_PER_CAMERA`]).
+    /// `cfg.max_persons` (1..=[`MAX_PERSONS_PER_CAMERA`]); camera index 0 (see
+    /// [`MultiPoseEstimator::for_camera`]).
     pub fn new(cfg: &Pose2dConfig) -> Result<MultiPoseEstimator, Pose2dError> {
+        Self::for_camera(cfg, 0)
+    }
+
+    /// As [`MultiPoseEstimator::new`], for camera `camera` of a rig: the index staggers the capped
+    /// schedule between cameras (each starts its round-robin at another person), so that when every
+    /// camera defers someone they do not all defer the same person on the same frame.
+    pub fn for_camera(cfg: &Pose2dConfig, camera: usize) -> Result<MultiPoseEstimator, Pose2dError> {
         let mut est = PoseEstimator::new(cfg)?;
         est.detections.reserve(DETECTIONS_CAPACITY);
         let n = cfg.max_persons;
         Ok(MultiPoseEstimator {
             est,
             max_persons: n,
+            max_landmark_runs: cfg.max_landmark_runs,
+            camera_offset: camera,
             detect_every_frames: cfg.detect_every_frames,
             detector_tile_px: cfg.detector_tile_px,
             slots: Vec::with_capacity(n),
@@ -123,6 +173,7 @@ impl MultiPoseEstimator {
             person_serials: Vec::with_capacity(n),
             next_serial: 0,
             dropped: 0,
+            deferred: 0,
             held_dropped: Vec::with_capacity(MAX_SQUARES),
             lost_rotation: 0,
             periodic_rotation: 0,
@@ -143,9 +194,40 @@ impl MultiPoseEstimator {
         self.swept = false;
     }
 
-    /// The last frame's persons (at most `max_persons`), oldest tracked first.
+    /// The last frame's persons (at most `max_persons`), oldest tracked first; persons deferred
+    /// by the cap are not among them.
     pub fn persons(&self) -> &[Person] {
         &self.persons
+    }
+
+    /// Per person of [`MultiPoseEstimator::persons`], the serial number of its tracked slot
+    /// (stable while this camera tracks the person, never reused; older = smaller).
+    pub fn serials(&self) -> &[u64] {
+        &self.person_serials
+    }
+
+    /// Persons tracked into the next frame (reported on the last frame or deferred).
+    pub fn tracked(&self) -> usize {
+        self.slots.len()
+    }
+
+    /// Tracked persons the cap left without a landmark run on the last frame (still tracked).
+    pub fn deferred(&self) -> usize {
+        self.deferred
+    }
+
+    /// The pipeline's hint after a frame set: `urgent[i]` for the last frame's person `i` (as in
+    /// [`MultiPoseEstimator::persons`] and the [`CameraPersons`] list written from it) says that
+    /// the person must be run on every frame, over the cap (the tracker puts them near the robot).
+    /// Persons past the slice's end are not urgent; a slot not reported on the last frame keeps
+    /// what it had (it cannot have been urgent: urgent slots are run on every frame). The hint
+    /// holds until the next call.
+    pub fn set_urgent(&mut self, urgent: &[bool]) {
+        for slot in self.slots.iter_mut() {
+            if let Some(k) = self.person_serials.iter().position(|&s| s == slot.serial) {
+                slot.urgent = urgent.get(k).copied().unwrap_or(false);
+            }
+        }
     }
 
     /// Detections of the last frame that no landmark run was given because `max_persons` were
@@ -175,20 +257,39 @@ impl MultiPoseEstimator {
         self.dropped = 0;
         let mut lost = false;
 
-        // 1. Every tracked ROI.
-        for i in 0..self.slots.len() {
+        // 1. The tracked ROIs the schedule picks; the others keep their ROI for a later frame.
+        let frame_no = self.counters.frames;
+        let n = self.slots.len();
+        let mut last_run = [0u64; MAX_PERSONS_PER_CAMERA];
+        let mut urgent = [false; MAX_PERSONS_PER_CAMERA];
+        let mut run = [false; MAX_PERSONS_PER_CAMERA];
+        for (i, s) in self.slots.iter().enumerate() {
+            // A newcomer runs on every frame until the tracker can have confirmed it.
+            (last_run[i], urgent[i]) = (s.last_run, s.urgent || frame_no - s.found < NEW_SLOT_FRAMES);
+        }
+        select_runs(&last_run[..n], &urgent[..n], self.max_landmark_runs, self.camera_offset, &mut run[..n]);
+        self.deferred = run[..n].iter().filter(|&&r| !r).count();
+        for i in 0..n {
             let slot = self.slots[i];
+            if !run[i] {
+                self.next_slots.push(slot);
+                continue;
+            }
+            self.counters.tracked_runs += 1;
+            self.counters.urgent_runs += urgent[i] as u64;
             self.est.tracked = None;
             match self.est.landmarks_at(frame, slot.next_roi, None)? {
                 Some(p) => {
-                    if self.is_duplicate(&p) {
+                    if self.is_duplicate(&p) || self.is_older_deferred(&p, slot.serial, &run[..n]) {
                         self.counters.merged += 1;
                         continue;
                     }
                     self.persons.push(p);
                     self.person_serials.push(slot.serial);
                     match self.est.tracked {
-                        Some(next_roi) => self.next_slots.push(Slot { next_roi, serial: slot.serial }),
+                        Some(next_roi) => {
+                            self.next_slots.push(Slot { next_roi, last_run: frame_no, last: p, ..slot });
+                        }
                         None => lost = true,
                     }
                 }
@@ -238,6 +339,7 @@ impl MultiPoseEstimator {
         self.counters.persons += self.persons.len() as u64;
         self.counters.max_persons_in_frame = self.counters.max_persons_in_frame.max(self.persons.len() as u64);
         self.counters.dropped += self.dropped as u64;
+        self.counters.deferred += self.deferred as u64;
         Ok(&self.persons)
     }
 
@@ -310,7 +412,7 @@ impl MultiPoseEstimator {
             if !roi.is_usable() || self.near_a_tracked_person(&roi, frame) {
                 continue;
             }
-            if self.persons.len() >= self.max_persons {
+            if self.persons.len() + self.deferred >= self.max_persons {
                 // Someone nobody looks at: the tracker must know (Overflow doubt -> STOP).
                 dropped = dropped.saturating_add(1);
                 continue;
@@ -319,7 +421,7 @@ impl MultiPoseEstimator {
             let Some(p) = self.est.landmarks_at(frame, roi, Some(det.score))? else {
                 continue; // the landmark model does not see a person there: a false detection
             };
-            if self.is_duplicate(&p) {
+            if self.is_duplicate(&p) || self.is_deferred_body(&p) {
                 self.counters.merged += 1;
                 continue;
             }
@@ -328,20 +430,41 @@ impl MultiPoseEstimator {
             self.persons.push(p);
             self.person_serials.push(serial);
             if let Some(next_roi) = self.est.tracked {
-                self.next_slots.push(Slot { next_roi, serial });
+                let last_run = self.counters.frames;
+                self.next_slots.push(Slot { next_roi, serial, last_run, last: p, urgent: false, found: last_run });
             }
         }
         Ok(dropped)
     }
 
-    /// Whether a detection's ROI is centred on one of this frame's persons' ROIs.
+    /// Whether a detection's ROI is centred on one of this frame's persons' ROIs, or on the ROI a
+    /// deferred slot keeps (that person is tracked, only not run on this frame).
     fn near_a_tracked_person(&self, roi: &Roi, frame: Image<'_>) -> bool {
         let [cx, cy, sw, sh] = roi.to_pixels(frame.width(), frame.height());
-        self.persons.iter().any(|p| {
-            let [tx, ty, tw, th] = p.roi.to_pixels(frame.width(), frame.height());
+        let frame_no = self.counters.frames;
+        let deferred = self.next_slots.iter().filter(|s| s.last_run != frame_no).map(|s| &s.next_roi);
+        self.persons.iter().map(|p| &p.roi).chain(deferred).any(|r| {
+            let [tx, ty, tw, th] = r.to_pixels(frame.width(), frame.height());
             let side = sw.max(sh).min(tw.max(th));
             (cx - tx).hypot(cy - ty) < SAME_PERSON_CENTRE_FRAC * side
         })
+    }
+
+    /// Whether `p` (a detector find) is the same body as, or a part of, the last pose of a slot
+    /// deferred on this frame (already in `next_slots`): that person is tracked.
+    fn is_deferred_body(&self, p: &Person) -> bool {
+        let frame_no = self.counters.frames;
+        self.next_slots.iter().filter(|s| s.last_run != frame_no).any(|s| same_body(p, &s.last) || part_of(p, &s.last))
+    }
+
+    /// Whether `p`, run for the slot `serial`, is the same body as (or a part of) the last pose of
+    /// an older slot deferred on this frame (`run[j]` false): two slots on one body that the cap
+    /// never runs on the same frame would otherwise never meet in [`Self::is_duplicate`].
+    fn is_older_deferred(&self, p: &Person, serial: u64, run: &[bool]) -> bool {
+        self.slots
+            .iter()
+            .zip(run)
+            .any(|(s, &r)| !r && s.serial < serial && (same_body(p, &s.last) || part_of(p, &s.last)))
     }
 
     /// Whether `p` is the same body as one already reported this frame, or a part of one (a
@@ -446,10 +569,43 @@ fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dy)
 }
 
-/// Checks `max_persons` and `detector_tile_px` (called by [`Pose2dConfig::validate`]).
-pub(super) fn validate(max_persons: usize, detector_tile_px: u32) -> Result<(), String> {
+/// Which of `n = last_run.len()` tracked slots (in the order of their age, oldest first) get a
+/// landmark run this frame: `run[i]` is set for every urgent slot, and for the `cap` non-urgent
+/// ones whose `last_run` (frame number of their last run) is oldest; ties go to the older track,
+/// the order rotated by `camera_offset` (camera k's round-robin starts at its k-th slot, mod n).
+/// With `cap` = 0, or no more non-urgent slots than `cap`, every slot runs.
+///
+/// Why this bound holds: a non-urgent slot not picked on a frame saw `cap` slots picked before it,
+/// each with a last run no later than its own; after being run they come after it. So it is picked
+/// within `ceil(m / cap) - 1` frames of waiting, `m` the non-urgent slots (slots born later, or
+/// just run, queue behind it), which is at most `ceil(n / cap) - 1`.
+pub fn select_runs(last_run: &[u64], urgent: &[bool], cap: usize, camera_offset: usize, run: &mut [bool]) {
+    let n = last_run.len();
+    let others = (0..n).filter(|&i| !urgent[i]).count();
+    if cap == 0 || others <= cap {
+        run[..n].fill(true);
+        return;
+    }
+    run[..n].copy_from_slice(&urgent[..n]);
+    let rotated = |i: usize| (i + n - camera_offset % n) % n;
+    for _ in 0..cap {
+        let next = (0..n).filter(|&i| !run[i]).min_by_key(|&i| (last_run[i], rotated(i)));
+        if let Some(i) = next {
+            run[i] = true;
+        }
+    }
+}
+
+/// Checks `max_persons`, `detector_tile_px` and `max_landmark_runs` (called by
+/// [`Pose2dConfig::validate`]).
+pub(super) fn validate(max_persons: usize, detector_tile_px: u32, max_landmark_runs: usize) -> Result<(), String> {
     if max_persons == 0 || max_persons > MAX_PERSONS_PER_CAMERA {
         return Err(format!("max_persons = {max_persons} (1..={MAX_PERSONS_PER_CAMERA})"));
+    }
+    if max_landmark_runs > MAX_PERSONS_PER_CAMERA {
+        return Err(format!(
+            "max_landmark_runs = {max_landmark_runs} (0 = no cap, or 1..={MAX_PERSONS_PER_CAMERA}; at or above max_persons it never binds)"
+        ));
     }
     if detector_tile_px != 0 && detector_tile_px < 128 {
         return Err(format!("detector_tile_px = {detector_tile_px} (0 = no tiles, or at least 128)"));
@@ -508,9 +664,77 @@ mod tests {
 
     #[test]
     fn max_persons_is_bounded_by_the_tracker_interface() {
-        assert!(validate(0, 720).is_err());
-        assert!(validate(MAX_PERSONS_PER_CAMERA + 1, 720).is_err());
-        assert!(validate(4, 720).is_ok() && validate(4, 0).is_ok());
-        assert!(validate(4, 16).unwrap_err().contains("detector_tile_px"));
+        assert!(validate(0, 720, 0).is_err());
+        assert!(validate(MAX_PERSONS_PER_CAMERA + 1, 720, 0).is_err());
+        assert!(validate(4, 720, 0).is_ok() && validate(4, 0, 2).is_ok());
+        assert!(validate(4, 16, 0).unwrap_err().contains("detector_tile_px"));
+        assert!(validate(4, 720, MAX_PERSONS_PER_CAMERA + 1).unwrap_err().contains("max_landmark_runs"));
+        assert!(validate(2, 720, MAX_PERSONS_PER_CAMERA).is_ok(), "a cap over max_persons is no cap");
+    }
+
+    fn picked(last_run: &[u64], urgent: &[bool], cap: usize, offset: usize) -> Vec<usize> {
+        let mut run = vec![false; last_run.len()];
+        select_runs(last_run, urgent, cap, offset, &mut run);
+        (0..run.len()).filter(|&i| run[i]).collect()
+    }
+
+    #[test]
+    fn the_stalest_slots_run_first_ties_by_age_rotated_by_camera() {
+        let none = [false; 4];
+        // No cap, or no more slots than the cap: all of them.
+        assert_eq!(picked(&[5, 5, 5, 5], &none, 0, 0), [0, 1, 2, 3]);
+        assert_eq!(picked(&[5, 5, 5], &none[..3], 3, 2), [0, 1, 2]);
+        // The oldest last runs first.
+        assert_eq!(picked(&[9, 7, 8, 6], &none, 2, 0), [1, 3]);
+        // Ties: the older track (smaller index), the order rotated by the camera's offset.
+        assert_eq!(picked(&[5, 5, 5, 5], &none, 1, 0), [0]);
+        assert_eq!(picked(&[5, 5, 5, 5], &none, 1, 1), [1]);
+        assert_eq!(picked(&[5, 5, 5, 5], &none, 2, 3), [0, 3]);
+        assert_eq!(picked(&[5, 5, 5, 5], &none, 1, 6), [2], "offset modulo the slots");
+        // Urgent slots run over the cap; the cap bounds the others.
+        assert_eq!(picked(&[1, 9, 9, 9], &[false, true, true, false], 1, 0), [0, 1, 2]);
+        assert_eq!(picked(&[1, 2, 3], &[true, true, true], 1, 0), [0, 1, 2]);
+        assert_eq!(picked(&[1, 2, 3], &[true, false, false], 1, 0), [0, 1]);
+    }
+
+    /// Simulates the schedule over frames with slots coming and going, urgent ones included, and
+    /// checks the wait bound and the per-frame run count.
+    #[test]
+    fn no_slot_waits_longer_than_ceil_tracked_over_cap_minus_one() {
+        let mut rng = crate::rng::Rng::new(7);
+        for cap in 1..=3usize {
+            for offset in 0..4 {
+                // (last_run, urgent, frames waited, most slots tracked while waiting), oldest first.
+                let mut slots: Vec<(u64, bool, u64, usize)> = vec![(0, false, 0, 3); 3];
+                for frame in 1..400u64 {
+                    if rng.next_u64() % 13 == 0 && slots.len() < 6 {
+                        slots.push((frame - 1, false, 0, 0)); // a newcomer ran when it was found
+                    }
+                    if rng.next_u64() % 17 == 0 && slots.len() > 1 {
+                        let k = (rng.next_u64() % slots.len() as u64) as usize;
+                        slots.remove(k);
+                    }
+                    for s in slots.iter_mut() {
+                        s.1 = rng.next_u64() % 11 == 0;
+                    }
+                    let last: Vec<u64> = slots.iter().map(|s| s.0).collect();
+                    let urgent: Vec<bool> = slots.iter().map(|s| s.1).collect();
+                    let run = picked(&last, &urgent, cap, offset);
+                    let others_run = run.iter().filter(|&&i| !urgent[i]).count();
+                    assert!(others_run <= cap, "frame {frame}: {others_run} non-urgent runs over cap {cap}");
+                    let n = slots.len();
+                    for (i, s) in slots.iter_mut().enumerate() {
+                        s.3 = s.3.max(n);
+                        if run.contains(&i) {
+                            (s.0, s.2, s.3) = (frame, 0, 0);
+                        } else {
+                            s.2 += 1;
+                            let bound = (s.3 as u64).div_ceil(cap as u64) - 1;
+                            assert!(s.2 <= bound, "frame {frame}, cap {cap}: slot {i} waited {} > {bound}", s.2);
+                        }
+                    }
+                }
+            }
+        }
     }
 }

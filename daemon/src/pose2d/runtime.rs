@@ -108,6 +108,18 @@ pub struct Pose2dConfig {
     /// Multi-person mode: most persons reported per camera frame (1..=8); more found are dropped
     /// and counted, which the tracker treats as a STOP-level doubt.
     pub max_persons: usize,
+    /// Multi-person mode: most landmark runs on tracked persons per camera frame (0 = no cap:
+    /// every tracked person on every frame). Over the cap the persons take turns, the one whose
+    /// last run is oldest first (see [`super::multi`]): with `n` tracked each is reported at least
+    /// every `ceil(n / cap)` frames, and a person the pipeline marks urgent (near the robot) is run
+    /// on every frame over the cap. Default 2: the landmark model is ~24 ms of CPU per person
+    /// (one run per person and frame), and on the 2-core x86_64 measured here, 4 cameras with 2
+    /// persons each take 60.8 ms per frame set, 3 each 82.3 ms, over the shipped 80 ms
+    /// `supervisor.pose2d_budget_ms` (an overrun is a STOP); with the cap a third or fourth person
+    /// costs no landmark runs, only a view fewer per set for some person (each person is still
+    /// seen by most cameras on each set: the cameras stagger whom they defer). Newcomers' first
+    /// runs (on the detector's finds) are not capped: a person never seen is looked at at once.
+    pub max_landmark_runs: usize,
     /// Multi-person mode: every this many frames the detector looks at one more square (the whole
     /// frame every other time, a tile in between) for newcomers; it also runs whenever a tracked
     /// person is lost or nobody is tracked; 0 = only then.
@@ -128,6 +140,7 @@ impl Default for Pose2dConfig {
             min_tracking_score: 0.5,
             refine_kernel: 9,
             max_persons: 4,
+            max_landmark_runs: 2,
             detect_every_frames: 5,
             detector_tile_px: 720,
         }
@@ -170,7 +183,7 @@ impl Pose2dConfig {
         if self.refine_kernel % 2 == 0 || self.refine_kernel > 63 {
             return Err(format!("refine_kernel = {} (odd, at most 63)", self.refine_kernel));
         }
-        super::multi::validate(self.max_persons, self.detector_tile_px)?;
+        super::multi::validate(self.max_persons, self.detector_tile_px, self.max_landmark_runs)?;
         Ok(())
     }
 

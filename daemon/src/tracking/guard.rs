@@ -4,11 +4,16 @@
 //! robot's reach envelope at which a low-confidence pose stops it (`faults.low_confidence_within_m`).
 //! A person seen by one camera is somewhere on a ray: near when any point of the ray within
 //! [`RAY_RANGE_M`] is near. A doubt of unknown place is near.
+//!
+//! The same distance tells the 2D stage whom not to make wait: [`urgent_persons`] marks the 2D
+//! persons that fed a track near the robot, or no track, which the stage then runs on every frame
+//! whatever its cap on landmark runs.
 
 use crate::safety::config::REACH_ZONE;
 use crate::safety::{Fault, SafetyConfig};
 
-use super::tracker::{DoubtKind, FrameReport, Place};
+use super::tracker::{DoubtKind, FrameReport, Place, Track};
+use crate::skeleton::Pose3D;
 
 /// How far along a single camera's ray a person may stand, m (beyond any indoor or site rig).
 pub const RAY_RANGE_M: f64 = 30.0;
@@ -47,4 +52,34 @@ pub fn doubt_fault(cfg: &SafetyConfig, report: &FrameReport) -> Option<Fault> {
         DoubtKind::PoolFull | DoubtKind::Overflow { .. } => Fault::TooManyPersons,
         DoubtKind::Jump { track_id } => Fault::TrackJump { person_id: track_id },
     })
+}
+
+/// Distance of a fused pose to the robot's reach envelope, m: its nearest joint's; 0 (near) for a
+/// pose with no joint, as for a doubt of unknown place.
+pub fn pose_distance_to_reach_m(cfg: &SafetyConfig, pose: &Pose3D) -> f64 {
+    let d = pose
+        .joints
+        .iter()
+        .flatten()
+        .map(|j| distance_to_reach_m(cfg, &Place::Point(j.position_m)))
+        .fold(f64::INFINITY, f64::min);
+    if d.is_finite() { d } else { 0.0 }
+}
+
+/// For rig camera `camera`: `out[i]` is set when that camera's 2D person `i` of the last frame set
+/// fed a live track within `faults.low_confidence_within_m` of the reach envelope (the distance at
+/// which a doubt stops the robot), or fed no live track at all (a person not yet confirmed, seen by
+/// this camera alone, or left out as ambiguous: the tracker needs it in consecutive sets to
+/// account for it, and near the robot it is a STOP until then); cleared for persons that fed a
+/// track farther away. `out` holds the camera's persons, in the order of its list. Allocates
+/// nothing.
+pub fn urgent_persons<S>(cfg: &SafetyConfig, tracks: &[Track<S>], camera: usize, out: &mut [bool]) {
+    out.fill(true);
+    let near_m = cfg.faults.low_confidence_within_m;
+    for t in tracks.iter().filter(|t| t.is_live()) {
+        let Some(i) = t.view(camera) else { continue };
+        if let Some(o) = out.get_mut(i as usize) {
+            *o = pose_distance_to_reach_m(cfg, t.pose()) <= near_m;
+        }
+    }
 }

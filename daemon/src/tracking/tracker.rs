@@ -228,6 +228,11 @@ impl<S> Track<S> {
     pub fn slot_mut(&mut self) -> &mut S {
         &mut self.slot
     }
+    /// Which of rig camera `camera`'s 2D persons (index into its list) fed this track in the last
+    /// frame set, if any.
+    pub fn view(&self, camera: usize) -> Option<u8> {
+        self.views.get(camera).copied().flatten()
+    }
     /// Camera views this track took in the last frame set.
     pub fn views_used(&self) -> usize {
         self.views.iter().flatten().count()

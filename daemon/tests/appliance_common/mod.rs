@@ -23,7 +23,7 @@ use hrc_guard::appliance::person::PersonState;
 use hrc_guard::appliance::pipeline::{Pipeline, Running};
 use hrc_guard::appliance::recording::{CameraInfo, Manifest};
 use hrc_guard::appliance::shared::Shared;
-use hrc_guard::appliance::stage::Recorded;
+use hrc_guard::appliance::stage::{Pose2dStage, Recorded};
 use hrc_guard::fusion::FusionConfig;
 use hrc_guard::safety::{Engine, MAX_CAMERAS, SafetyConfig};
 use hrc_guard::tracking::{Tracker, TrackerConfig};
@@ -78,6 +78,17 @@ pub fn guest_safety() -> SafetyConfig {
 /// (`pose-associated`: the participant only; `pose`: OpenPose's raw output, bystanders too),
 /// deciding with `safety`, tracking at most `max_tracks` persons.
 pub fn rig_with(incident_dir: PathBuf, detections: &str, safety: SafetyConfig, max_tracks: usize) -> Rig {
+    rig_with_stage(incident_dir, detections, safety, max_tracks, |s| Box::new(s))
+}
+
+/// As [`rig_with`], the replaying stage wrapped by `wrap` (to watch what the pipeline tells it).
+pub fn rig_with_stage(
+    incident_dir: PathBuf,
+    detections: &str,
+    safety: SafetyConfig,
+    max_tracks: usize,
+    wrap: impl FnOnce(Recorded) -> Box<dyn Pose2dStage>,
+) -> Rig {
     let cams: Vec<(String, String)> = NAMES.iter().map(|n| (n.to_string(), format!("{n}.mp4"))).collect();
     let shared = Arc::new(Shared::new(&cams, W, H));
     let demo = Path::new(ROOT).join("data/pose2sim-demo");
@@ -104,7 +115,7 @@ pub fn rig_with(incident_dir: PathBuf, detections: &str, safety: SafetyConfig, m
     let pipeline = Pipeline {
         shared: Arc::clone(&shared),
         rx,
-        stage: Box::new(stage),
+        stage: wrap(stage),
         tracker: Some((Box::new(tracker), idx)),
         engine: Engine::new(safety),
         fps: FPS,
