@@ -42,6 +42,11 @@ pub struct DetectArgs {
     /// (default from the config: 2).
     #[arg(long, requires = "max_persons")]
     pub max_landmark_runs: Option<usize>,
+    /// With --max-persons: this video's camera index in the rig (0 = first), which staggers the
+    /// capped schedule as `run` does for its cameras (each starts its round-robin at another
+    /// person); give each camera of a rig its own to reproduce `run`.
+    #[arg(long, requires = "max_persons", default_value_t = 0)]
+    pub camera_index: usize,
     /// Also write OpenPose JSON (BODY_25B layout, every person found) to <dir>/<video stem>_json/,
     /// one file per frame, readable by `eval fusion --detections openpose:<dir>`.
     #[arg(long, requires = "max_persons")]

@@ -57,7 +57,7 @@ pub fn run(a: DetectArgs) -> Result<()> {
         }
         None => None,
     };
-    let mut est = MultiPoseEstimator::new(&cfg).context("starting the 2D pose stage")?;
+    let mut est = MultiPoseEstimator::for_camera(&cfg, a.camera_index).context("starting the 2D pose stage")?;
     let mut frame = source.new_frame();
     let bar = crate::eval::progress(source.len_hint().unwrap_or(0), "2D pose (multi-person)");
     let (mut frames, mut ms, mut cpu_ms) = (Vec::new(), Vec::new(), Vec::new());
@@ -116,6 +116,7 @@ pub fn run(a: DetectArgs) -> Result<()> {
             "max_persons": cfg.max_persons,
             "detect_every_frames": cfg.detect_every_frames,
             "max_landmark_runs": cfg.max_landmark_runs,
+            "camera_index": a.camera_index,
             "width": frame.image().width(),
             "height": frame.image().height(),
             "joint_names": crate::skeleton::Joint::ALL.iter().map(|j| j.name()).collect::<Vec<_>>(),
