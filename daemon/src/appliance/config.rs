@@ -82,8 +82,8 @@ pub struct Pose2dConfig {
     #[serde(default)]
     pub max_persons: Option<usize>,
     /// For "blazepose": most landmark runs on tracked persons per camera frame (default 2; 0 = no
-    /// cap). Over it the persons take turns (the longest unseen first), except those near the
-    /// robot, who run on every frame.
+    /// cap). Over it the persons take turns (the longest unseen first), except newcomers and
+    /// those near the robot or not yet tracked, who run on every frame.
     #[serde(default)]
     pub max_landmark_runs: Option<usize>,
     /// For "blazepose": every this many frames the detector looks for newcomers in one more

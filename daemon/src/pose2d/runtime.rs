@@ -117,8 +117,10 @@ pub struct Pose2dConfig {
     /// persons each take 60.8 ms per frame set, 3 each 82.3 ms, over the shipped 80 ms
     /// `supervisor.pose2d_budget_ms` (an overrun is a STOP); with the cap a third or fourth person
     /// costs no landmark runs, only a view fewer per set for some person (each person is still
-    /// seen by most cameras on each set: the cameras stagger whom they defer). Newcomers' first
-    /// runs (on the detector's finds) are not capped: a person never seen is looked at at once.
+    /// seen by most cameras on each set: the cameras stagger whom they defer). Not capped: a
+    /// newcomer's runs on its first [`super::multi::NEW_SLOT_FRAMES`] frames (so that the tracker
+    /// can confirm it), and the persons the pipeline marks urgent (near the robot, or not yet
+    /// accounted for by the tracker): with more of those than the cap the cost is not bounded.
     pub max_landmark_runs: usize,
     /// Multi-person mode: every this many frames the detector looks at one more square (the whole
     /// frame every other time, a tile in between) for newcomers; it also runs whenever a tracked
