@@ -62,6 +62,92 @@ pub struct MeasureArgs {
     pub json: bool,
 }
 
+/// Options of `measure-wave`.
+#[derive(Debug, Args)]
+pub struct WaveArgs {
+    /// A file holding the line's value ("0"/"1").
+    #[arg(long)]
+    pub gpio_value: PathBuf,
+    /// How long to watch, s.
+    #[arg(long, default_value_t = 2.0)]
+    pub seconds: f64,
+    /// Print one JSON document.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// What `measure-wave` saw.
+#[derive(Debug, Serialize, PartialEq)]
+pub struct WaveStats {
+    /// Samples taken.
+    pub samples: u64,
+    /// Level changes seen.
+    pub edges: u64,
+    /// Square-wave frequency: edges / 2 / seconds.
+    pub hz: f64,
+    /// Longest time between two edges (or from the start to the first), ms.
+    pub max_gap_ms: f64,
+    /// Longest time between two samples, ms: an edge pair closer than this may have been missed.
+    pub max_sample_gap_ms: f64,
+}
+
+/// Edge statistics over `(time_ns, level)` samples.
+fn wave_stats(samples: impl IntoIterator<Item = (u64, bool)>) -> WaveStats {
+    let (mut n, mut edges, mut max_gap, mut max_sample_gap) = (0u64, 0u64, 0u64, 0u64);
+    let (mut first, mut prev, mut last_edge, mut level) = (None, 0u64, 0u64, None);
+    for (t, v) in samples {
+        let t0 = *first.get_or_insert(t);
+        if n == 0 {
+            last_edge = t0;
+        } else {
+            max_sample_gap = max_sample_gap.max(t - prev);
+        }
+        if level.is_some_and(|l| l != v) {
+            edges += 1;
+            max_gap = max_gap.max(t - last_edge);
+            last_edge = t;
+        }
+        level = Some(v);
+        prev = t;
+        n += 1;
+    }
+    let span = prev.saturating_sub(first.unwrap_or(0));
+    max_gap = max_gap.max(prev.saturating_sub(last_edge));
+    let hz = if span > 0 { edges as f64 / 2.0 / (span as f64 * 1e-9) } else { 0.0 };
+    WaveStats {
+        samples: n,
+        edges,
+        hz,
+        max_gap_ms: max_gap as f64 * 1e-6,
+        max_sample_gap_ms: max_sample_gap as f64 * 1e-6,
+    }
+}
+
+/// Runs `measure-wave`: samples the line's value every millisecond or so for `--seconds`.
+pub fn run_wave(a: WaveArgs) -> Result<()> {
+    if !(a.seconds > 0.0 && a.seconds <= 600.0) {
+        bail!("--seconds {}: give 0 < s <= 600", a.seconds);
+    }
+    let t0 = kernel_monotonic_ns();
+    let end = t0 + (a.seconds * 1e9) as u64;
+    let mut samples = Vec::with_capacity((a.seconds * 2000.0) as usize);
+    loop {
+        let now = kernel_monotonic_ns();
+        if now >= end {
+            break;
+        }
+        samples.push((now, read_value(&a.gpio_value)?));
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    let st = wave_stats(samples);
+    if a.json {
+        println!("{}", serde_json::to_string(&st)?);
+    } else {
+        eprintln!("{st:?}");
+    }
+    Ok(())
+}
+
 /// A signal --signal can send: the faults a process can suffer from outside or by its own bug.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Signal {
@@ -388,6 +474,19 @@ mod tests {
             timeout_ms: 100.0,
             json: false,
         }
+    }
+
+    #[test]
+    fn wave_stats_count_edges_and_the_longest_gap() {
+        // A 10 Hz wave sampled every ms for 1 s, then held high for 300 ms.
+        let wave = (0..1300u64).map(|t| (t * MS, if t < 1000 { (t / 50) % 2 == 0 } else { true }));
+        let st = super::wave_stats(wave);
+        assert_eq!(st.samples, 1300);
+        assert_eq!(st.edges, 20, "{st:?}");
+        assert!((st.hz - 20.0 / 2.0 / 1.299).abs() < 1e-6, "{st:?}");
+        assert!((st.max_gap_ms - 299.0).abs() < 1e-9, "from the last edge (1000 ms) to the end: {st:?}");
+        assert!((st.max_sample_gap_ms - 1.0).abs() < 1e-9);
+        assert_eq!(super::wave_stats([]).edges, 0);
     }
 
     #[test]

@@ -52,6 +52,8 @@ pub enum Command {
     Record(record::RecordArgs),
     /// Inject a fault and time the outputs' way to STOP (virtual-hardware tests, commissioning).
     MeasureReaction(measure::MeasureArgs),
+    /// Watch a dynamic (square-wave) output for a while: its rate and longest gap between edges.
+    MeasureWave(measure::WaveArgs),
     /// Train the activity model from labelled recordings (placed in the virtual lab, fused).
     #[cfg(feature = "train")]
     Train(activity::TrainArgs),
@@ -81,6 +83,7 @@ pub fn main() -> std::process::ExitCode {
         Command::Run(a) => run::run(a),
         Command::CanMonitor(a) => can_monitor::run(a),
         Command::MeasureReaction(a) => measure::run(a),
+        Command::MeasureWave(a) => measure::run_wave(a),
         Command::Record(a) => record::run(a),
         #[cfg(feature = "train")]
         Command::Train(a) => activity::run_train(a),

@@ -169,13 +169,13 @@ sed 's/^mode = "level"/mode = "toggle"\ntoggle_hz = 10.0/' /tmp/safety.toml > /t
 sed 's#^safety = .*#safety = "/tmp/safety-toggle.toml"#' /tmp/appliance.toml > /tmp/appliance-toggle.toml
 if start_daemon /tmp/appliance-toggle.toml; then pass "daemon-toggle-starts"; else fail "daemon-toggle-starts"; tail -5 $LOG; fi
 sleep 1
-edges=$(awk -v f=$STOP_V 'BEGIN{
-  last=-1; e=0; cmd="cat /proc/uptime"; cmd | getline u; close(cmd); split(u,a," "); t0=a[1];
-  while (1) { getline v < f; close(f); if (last!=-1 && v!=last) e++; last=v;
-    cmd | getline u; close(cmd); split(u,a," "); if (a[1]-t0 >= 2.0) break }
-  print e }')
-hz=$(awk -v e="$edges" 'BEGIN{printf "%.2f", e/2/2.0}')
+# Sampled by measure-wave (every ~0.5 ms, in one process): a shell or awk loop forking a reader per
+# sample is too slow in the emulated guest to see a 10 Hz wave's edges.
+$D measure-wave --gpio-value $STOP_V --seconds 2 --json > /tmp/wave.json 2>/dev/null
+echo "INFO toggle wave $(cat /tmp/wave.json)"
+hz=$(json_num /tmp/wave.json hz)
 echo "MEASURE toggle_wave_hz $hz Hz"
+echo "MEASURE toggle_wave_max_gap_ms $(json_num /tmp/wave.json max_gap_ms) ms"
 check "toggle-wave-at-10hz $hz Hz" within "$hz" 8.5 11.5
 timeout 40 $D measure-reaction --ready-timeout-s 15 --signal STOP --pid $PID --gpio-value $STOP_V --dynamic --hold-ms 250 --can vcan0 --json > /tmp/r.json 2>/dev/null
 echo "INFO hang $(cat /tmp/r.json)"
