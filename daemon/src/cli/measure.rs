@@ -96,9 +96,9 @@ fn wave_stats(samples: impl IntoIterator<Item = (u64, bool)>) -> WaveStats {
     let (mut n, mut edges, mut max_gap, mut max_sample_gap) = (0u64, 0u64, 0u64, 0u64);
     let (mut first, mut prev, mut last_edge, mut level) = (None, 0u64, 0u64, None);
     for (t, v) in samples {
-        let t0 = *first.get_or_insert(t);
-        if n == 0 {
-            last_edge = t0;
+        if first.is_none() {
+            first = Some(t);
+            last_edge = t;
         } else {
             max_sample_gap = max_sample_gap.max(t - prev);
         }
@@ -204,15 +204,18 @@ fn parse_seen(s: &str) -> Result<FaultSeen, String> {
 }
 
 /// Watches for a [`FaultSeen`]; the kernel log is read from where it stood at [`Watch::open`].
-struct Watch {
-    seen: FaultSeen,
-    kmsg: Option<std::fs::File>,
+enum Watch {
+    Gone(PathBuf),
+    Reads(PathBuf, String),
+    Kmsg(String, std::fs::File),
 }
 
 impl Watch {
     fn open(seen: FaultSeen) -> Result<Watch> {
-        let kmsg = match &seen {
-            FaultSeen::Kmsg(_) => {
+        Ok(match seen {
+            FaultSeen::Gone(p) => Watch::Gone(p),
+            FaultSeen::Reads(p, t) => Watch::Reads(p, t),
+            FaultSeen::Kmsg(t) => {
                 use std::io::{Seek, SeekFrom};
                 use std::os::unix::fs::OpenOptionsExt;
                 let mut f = std::fs::OpenOptions::new()
@@ -222,19 +225,17 @@ impl Watch {
                     .context("--fault-seen kmsg: opening /dev/kmsg")?;
                 // SEEK_END on /dev/kmsg: only records logged from now on.
                 f.seek(SeekFrom::End(0)).context("--fault-seen kmsg: seeking /dev/kmsg")?;
-                Some(f)
+                Watch::Kmsg(t, f)
             }
-            _ => None,
-        };
-        Ok(Watch { seen, kmsg })
+        })
     }
 
     /// Whether the fault shows now (for the kernel log: in a record logged since the last call).
     fn shows(&mut self) -> bool {
-        match (&self.seen, &mut self.kmsg) {
-            (FaultSeen::Gone(p), _) => !p.exists(),
-            (FaultSeen::Reads(p, t), _) => std::fs::read_to_string(p).is_ok_and(|v| v.trim() == t),
-            (FaultSeen::Kmsg(t), Some(f)) => {
+        match self {
+            Watch::Gone(p) => !p.exists(),
+            Watch::Reads(p, t) => std::fs::read_to_string(p).is_ok_and(|v| v.trim() == t),
+            Watch::Kmsg(t, f) => {
                 use std::io::Read;
                 // One record per read; EAGAIN when none is left, EPIPE when records were lost
                 // (the next read goes on from the oldest kept).
@@ -254,7 +255,6 @@ impl Watch {
                     }
                 }
             }
-            (FaultSeen::Kmsg(_), None) => false,
         }
     }
 }
@@ -373,7 +373,7 @@ pub fn run(a: MeasureArgs) -> Result<()> {
     if let Some(w) = &mut watch
         && w.shows()
     {
-        bail!("--fault-seen {:?} already shows before the fault: it cannot time it", w.seen);
+        bail!("--fault-seen {:?} already shows before the fault: it cannot time it", a.fault_seen);
     }
     let t0 = kernel_monotonic_ns();
     let injected = inject(&a)?;
