@@ -18,12 +18,12 @@ use std::sync::atomic::Ordering::Relaxed;
 use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 
 use hal::can::{Reason, SafetyMessage, WireState};
-use hal::frame::Frame;
 
 use crate::safety::MAX_CAMERAS;
 use crate::tracking::CameraPersons;
 
 use super::frameset::{FrameSet, Member};
+use super::pixels::PixelArena;
 use super::recording::{
     CameraInfo, FrameStamp, IncidentInfo, Manifest, MemberRecord, RecordingWriter, SetHeader, persons_record,
     unix_now_s,
@@ -49,32 +49,32 @@ struct Slot {
     poses: [CameraPersons; MAX_CAMERAS],
     state: u8,
     reason: u8,
-    /// Per camera: its newest frame when the set was taken (empty when frames are not kept).
-    frames: Vec<Frame>,
+    /// Per camera: the timestamp and sequence number of its newest frame when the set was taken,
+    /// whose pixels are this slot's in the ring's [`PixelArena`] (when `frame_ok`).
+    stamps: [FrameStamp; MAX_CAMERAS],
     frame_ok: [bool; MAX_CAMERAS],
-}
-
-/// A frame buffer whose pages are all touched now: a fresh zeroed `Vec` is mapped lazily, and its
-/// first fill would page-fault inside the pipeline's cycle. A non-zero fill cannot be optimised
-/// away, and it commits the memory at start-up (a box short of it fails then, not at a STOP).
-fn prefaulted_frame(c: &CameraInfo) -> Frame {
-    let mut f = Frame::new(c.width, c.height);
-    f.rgb.fill(0x80);
-    f
 }
 
 /// A fixed ring of the last sets; every buffer is made by [`Ring::new`].
 #[derive(Debug)]
 pub struct Ring {
     slots: Vec<Slot>,
+    /// Slot `k`'s frames: one mapping on huge pages, so that a killed daemon's memory is torn down
+    /// quickly (see [`super::pixels`]).
+    pixels: PixelArena,
     head: usize,
     len: usize,
 }
 
 impl Ring {
-    /// `capacity` sets of `cameras`; with `frames`, one RGB buffer per camera per set.
-    pub fn new(capacity: usize, cameras: &[CameraInfo], frames: bool) -> Ring {
-        let slots = (0..capacity.max(1))
+    /// `capacity` sets of `cameras`; with `frames`, one RGB buffer per camera per set, all
+    /// committed now (an error when the memory cannot be mapped).
+    pub fn new(capacity: usize, cameras: &[CameraInfo], frames: bool) -> std::io::Result<Ring> {
+        let capacity = capacity.max(1);
+        let lens: Vec<usize> =
+            if frames { cameras.iter().take(MAX_CAMERAS).map(CameraInfo::frame_bytes).collect() } else { Vec::new() };
+        let pixels = PixelArena::new(capacity, &lens)?;
+        let slots = (0..capacity)
             .map(|_| Slot {
                 reference_ns: 0,
                 skew_ns: 0,
@@ -82,11 +82,16 @@ impl Ring {
                 poses: std::array::from_fn(|_| CameraPersons::empty(0)),
                 state: 0,
                 reason: 0,
-                frames: if frames { cameras.iter().map(prefaulted_frame).collect() } else { Vec::new() },
+                stamps: [FrameStamp { timestamp_ns: 0, sequence: 0 }; MAX_CAMERAS],
                 frame_ok: [false; MAX_CAMERAS],
             })
             .collect();
-        Ring { slots, head: 0, len: 0 }
+        Ok(Ring { slots, pixels, head: 0, len: 0 })
+    }
+
+    /// The pixel memory (for its huge-page figures).
+    pub fn pixels(&self) -> &PixelArena {
+        &self.pixels
     }
 
     /// Sets held.
@@ -106,7 +111,7 @@ impl Ring {
 
     /// Bytes of frame buffers this ring holds.
     pub fn frame_bytes(&self) -> usize {
-        self.slots.iter().flat_map(|s| &s.frames).map(|f| f.rgb.len()).sum()
+        self.pixels.frame_bytes()
     }
 
     /// Forgets every set (buffers kept).
@@ -119,7 +124,8 @@ impl Ring {
     /// over the oldest set when full. Allocates nothing.
     pub fn push(&mut self, set: &FrameSet, poses: &[CameraPersons; MAX_CAMERAS], msg: &SafetyMessage, shared: &Shared) {
         let cap = self.slots.len();
-        let slot = &mut self.slots[self.head];
+        let k = self.head;
+        let slot = &mut self.slots[k];
         slot.reference_ns = set.reference_ns;
         slot.skew_ns = set.skew_ns;
         slot.members = set.members;
@@ -127,13 +133,19 @@ impl Ring {
         slot.state = msg.state as u8;
         slot.reason = msg.reason as u8;
         slot.frame_ok = [false; MAX_CAMERAS];
-        for (c, buf) in slot.frames.iter_mut().enumerate() {
+        for c in 0..MAX_CAMERAS {
             if set.members[c].is_none() {
                 continue;
             }
+            let Some(buf) = self.pixels.frame_mut(k, c) else { continue };
             let Some(cam) = shared.cameras.get(c) else { continue };
             let Ok(latest) = cam.latest.lock() else { continue };
-            slot.frame_ok[c] = buf.copy_from(&latest);
+            // A frame of another size (a camera reopened at another mode) is not kept.
+            if latest.rgb.len() == buf.len() {
+                buf.copy_from_slice(&latest.rgb);
+                slot.stamps[c] = FrameStamp { timestamp_ns: latest.timestamp_ns, sequence: latest.sequence };
+                slot.frame_ok[c] = true;
+            }
         }
         self.head = (self.head + 1) % cap;
         self.len = (self.len + 1).min(cap);
@@ -145,16 +157,14 @@ impl Ring {
         let n = w.manifest().cameras.len();
         let start = (self.head + cap - self.len) % cap;
         for k in 0..self.len {
-            let s = &self.slots[(start + k) % cap];
+            let i = (start + k) % cap;
+            let s = &self.slots[i];
             let members = (0..n)
                 .map(|c| {
                     s.members[c].map(|m| MemberRecord {
                         timestamp_ns: m.timestamp_ns,
                         sequence: u64::from(m.slot),
-                        frame: s.frame_ok[c].then(|| FrameStamp {
-                            timestamp_ns: s.frames[c].timestamp_ns,
-                            sequence: s.frames[c].sequence,
-                        }),
+                        frame: s.frame_ok[c].then_some(s.stamps[c]),
                         persons: Some(persons_record(&s.poses[c])),
                         dropped: s.poses[c].dropped,
                     })
@@ -168,7 +178,7 @@ impl Ring {
                 members,
             };
             let frames: Vec<Option<&[u8]>> =
-                (0..n).map(|c| s.frame_ok[c].then(|| s.frames[c].rgb.as_slice())).collect();
+                (0..n).map(|c| if s.frame_ok[c] { self.pixels.frame(i, c) } else { None }).collect();
             w.write_set(&header, &frames)?;
         }
         Ok(())
@@ -205,11 +215,13 @@ impl IncidentRecorder {
         shared: Arc<Shared>,
     ) -> std::io::Result<IncidentRecorder> {
         let capacity = (settings.seconds * f64::from(manifest.fps)).ceil().max(1.0) as usize;
-        let active = Box::new(Ring::new(capacity, &manifest.cameras, settings.frames));
-        let spare = Box::new(Ring::new(capacity, &manifest.cameras, settings.frames));
+        let active = Box::new(Ring::new(capacity, &manifest.cameras, settings.frames)?);
+        let spare = Box::new(Ring::new(capacity, &manifest.cameras, settings.frames)?);
+        let huge = |r: &Ring| r.pixels().huge_bytes().unwrap_or(0);
         tracing::info!(
             sets = capacity,
             mib = 2.0 * active.frame_bytes() as f64 / (1 << 20) as f64,
+            huge_page_mib = (huge(&active) + huge(&spare)) as f64 / (1 << 20) as f64,
             dir = %settings.dir.display(),
             "incident records: the last {} s before every STOP",
             settings.seconds

@@ -82,6 +82,11 @@ pub fn render(shared: &Shared, start_ns: u64) -> String {
     for c in &shared.cameras {
         let _ = writeln!(s, "hrc_camera_opens_total{{camera=\"{}\"}} {}", c.name, c.opens.load(Relaxed));
     }
+    // What the kernel frees after a SIGKILL before it releases the GPIO lines (appliance::memory).
+    if let Some(m) = super::memory::Footprint::now() {
+        let _ = writeln!(s, "# TYPE hrc_memory_anonymous_bytes gauge\nhrc_memory_anonymous_bytes {}", m.anonymous);
+        let _ = writeln!(s, "# TYPE hrc_memory_anon_huge_bytes gauge\nhrc_memory_anon_huge_bytes {}", m.anon_huge);
+    }
     s
 }
 

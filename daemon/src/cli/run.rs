@@ -277,6 +277,8 @@ pub fn run(a: RunArgs) -> Result<()> {
         }
         None => None,
     };
+    // The models and the rings are in memory now: what a SIGKILL leaves the kernel to free.
+    crate::appliance::memory::log_start_up();
     let pipeline = Pipeline {
         shared: Arc::clone(&shared),
         rx,

@@ -30,7 +30,8 @@ metric() { wget -qO- http://127.0.0.1:9187/metrics 2>/dev/null | grep "^$1" | aw
 bytes_of() { ls -ln "$@" 2>/dev/null | awk '{s+=$5} END{print s+0}'; }
 within() { awk -v v="$1" -v lo="$2" -v hi="$3" 'BEGIN{exit !(v!="" && v>=lo && v<=hi)}'; }
 start_daemon() {
-  $D run "${1:-/tmp/appliance.toml}" >>$LOG 2>&1 &
+  # With the environment the shipped unit gives it (systemd/hrc-guard.service): malloc on huge pages.
+  env GLIBC_TUNABLES=glibc.malloc.hugetlb=1 $D run "${1:-/tmp/appliance.toml}" >>$LOG 2>&1 &
   PID=$!
   i=0; while [ $i -lt 600 ]; do [ "$(cat $STOP_V)" = 1 ] && return 0; sleep 0.1; i=$((i+1)); done
   return 1
@@ -126,7 +127,13 @@ check "can-monitor-stream-valid $acc pairs" sh -c "[ '$acc' -ge 120 ] && grep -q
 # 3. SIGKILL: the kernel releases the lines (pull-down: STOP); the CAN receiver times out.
 part sigkill
 # What the kernel frees before it closes the daemon's files (and so releases the line): its memory.
+# The incident ring's frames are on transparent huge pages (appliance/pixels.rs): 512 times fewer
+# pages to free than on 4 KiB pages.
 echo "MEASURE daemon_rss_before_sigkill_kib $(awk '/^VmRSS/{print $2}' /proc/$PID/status) KiB"
+echo "MEASURE daemon_anon_huge_before_sigkill_kib $(awk '/^AnonHugePages/{print $2}' /proc/$PID/smaps_rollup) KiB"
+echo "MEASURE daemon_anonymous_before_sigkill_kib $(awk '/^Anonymous/{print $2}' /proc/$PID/smaps_rollup) KiB"
+grep -m1 "incident records" $LOG | sed "s/^/INFO /"
+grep -m1 "kernel frees" $LOG | sed 's/^/INFO /'
 # measure-reaction sends the signal itself (kill(2) right after its clock starts): no shell start-up
 # in the figure.
 timeout 40 $D measure-reaction --ready-timeout-s 15 --signal KILL --pid $PID --gpio-value $STOP_V --can vcan0 --json > /tmp/r.json 2>/dev/null
@@ -138,11 +145,12 @@ check "sigkill-can-timeout-within-150ms $c" within "$c" 0 150
 reap
 
 # The same with the incident ring holding no frames (41 MiB less to free): how much of that
-# reaction is the kernel freeing the process's memory. Reported, not checked.
+# reaction is still the kernel freeing the ring's memory. Reported, not checked.
 part sigkill-small
 sed 's/^frames = true/frames = false/' /tmp/appliance.toml > /tmp/appliance-small.toml
 if start_daemon /tmp/appliance-small.toml; then
   echo "MEASURE daemon_rss_small_kib $(awk '/^VmRSS/{print $2}' /proc/$PID/status) KiB"
+  echo "MEASURE daemon_anon_huge_small_kib $(awk '/^AnonHugePages/{print $2}' /proc/$PID/smaps_rollup) KiB"
   timeout 40 $D measure-reaction --ready-timeout-s 15 --signal KILL --pid $PID --gpio-value $STOP_V --json > /tmp/r.json 2>/dev/null
   echo "MEASURE reaction_sigkill_gpio_small_ms $(json_num /tmp/r.json gpio_ms) ms"
   reap
