@@ -199,11 +199,24 @@ AnonHugePages:         0 kB
     /// what keeps the teardown after a SIGKILL short. Up to one huge page at each end may stay
     /// small (alignment), and under memory fragmentation the kernel may fall back, so the test
     /// asks for most of it, not all.
+    /// Whether this test binary runs under a user-mode emulator of another architecture (qemu-user,
+    /// as the CI runs the aarch64 unit tests): the emulator takes the advice without passing it to
+    /// the kernel. The host's CPU type is in sysfs, which the emulator does not rewrite.
+    fn emulated_on_another_arch() -> bool {
+        let Ok(m) = std::fs::read_to_string("/sys/devices/system/cpu/modalias") else { return false };
+        let host_x86 = m.starts_with("cpu:type:x86");
+        cfg!(target_arch = "x86_64") != host_x86
+    }
+
     #[test]
     fn the_ring_is_on_huge_pages_where_the_kernel_has_them() {
         let a = PixelArena::new(16, &[640 * 480 * 3; 4]).unwrap();
         if !thp_available() {
             eprintln!("this kernel offers no transparent huge pages: not checked");
+            return;
+        }
+        if emulated_on_another_arch() {
+            eprintln!("running under an emulator of another architecture (qemu-user): not checked");
             return;
         }
         assert!(a.advised());
