@@ -1,8 +1,8 @@
 //! The daemon's teardown footprint: how much anonymous memory the kernel must free after a
 //! SIGKILL before it closes the process's files, and so before it releases the GPIO lines (level
 //! mode's STOP), and how much of it is on transparent huge pages, which free 512 times fewer
-//! pages (README, issue 6: natively, one BlazePose estimator's 113 MiB took 21-34 ms to tear down,
-//! 5-10 ms with malloc on huge pages).
+//! pages (README, issue 6: natively, one BlazePose estimator's 113 MiB took 7-14 ms to tear down
+//! on an idle host, 2.1-2.5 ms with malloc on huge pages).
 //!
 //! Two things put it on huge pages: the incident ring asks for them itself ([`super::pixels`]),
 //! and glibc's malloc does when `GLIBC_TUNABLES=glibc.malloc.hugetlb=1` is in the environment at
@@ -30,14 +30,43 @@ impl Footprint {
     }
 }
 
+/// The bytes of a smaps field `line` named `name` ("AnonHugePages:    6144 kB"); `None` for
+/// another field or a value that is not "N kB".
+fn kb_field(line: &str, name: &str) -> Option<u64> {
+    let v = line.strip_prefix(name)?.strip_prefix(':')?;
+    let kb: u64 = v.trim().strip_suffix("kB")?.trim().parse().ok()?;
+    Some(kb * 1024)
+}
+
 /// `Anonymous` and `AnonHugePages` from the text of a `smaps_rollup` file.
 fn parse_rollup(text: &str) -> Option<Footprint> {
-    let field = |name: &str| -> Option<u64> {
-        let line = text.lines().find_map(|l| l.strip_prefix(name)?.strip_prefix(':'))?;
-        let kb: u64 = line.trim().trim_end_matches("kB").trim().parse().ok()?;
-        Some(kb * 1024)
-    };
+    let field = |name: &str| text.lines().find_map(|l| kb_field(l, name));
     Some(Footprint { anonymous: field("Anonymous")?, anon_huge: field("AnonHugePages")? })
+}
+
+/// `AnonHugePages` of this process's mapping that contains `addr` (its entry in
+/// `/proc/self/smaps`); `None` without procfs or without such a mapping.
+pub fn mapping_anon_huge(addr: usize) -> Option<u64> {
+    mapping_anon_huge_in(&std::fs::read_to_string("/proc/self/smaps").ok()?, addr)
+}
+
+/// The same, from the text of a `smaps` file.
+fn mapping_anon_huge_in(smaps: &str, addr: usize) -> Option<u64> {
+    let mut inside = false;
+    for line in smaps.lines() {
+        // A mapping's header: "start-end perms offset dev inode [path]"; its fields: "Name: value".
+        if let Some((range, _)) = line.split_once(' ')
+            && let Some((a, b)) = range.split_once('-')
+            && let (Ok(a), Ok(b)) = (usize::from_str_radix(a, 16), usize::from_str_radix(b, 16))
+        {
+            inside = (a..b).contains(&addr);
+            continue;
+        }
+        if inside && let Some(v) = kb_field(line, "AnonHugePages") {
+            return Some(v);
+        }
+    }
+    None
 }
 
 /// The kernel's transparent-huge-page mode (`always`, `madvise` or `never`); `None` where the
@@ -101,6 +130,25 @@ ShmemPmdMapped:        0 kB
         assert_eq!(f, Footprint { anonymous: 90000 * 1024, anon_huge: 61440 * 1024 });
         assert!((f.huge_share() - 61440.0 / 90000.0).abs() < 1e-12);
         assert_eq!(parse_rollup("Rss: 1 kB\nAnonymous: 5 kB\n"), None);
+    }
+
+    #[test]
+    fn smaps_parsing_finds_the_mapping_that_holds_the_address() {
+        let smaps = "\
+55d0c0000000-55d0c0021000 r--p 00000000 08:01 1 /usr/bin/x
+Size:                132 kB
+AnonHugePages:         0 kB
+7f0000000000-7f0000800000 rw-p 00000000 00:00 0 
+Size:               8192 kB
+Rss:                8192 kB
+AnonHugePages:      6144 kB
+VmFlags: rd wr mr mw me ac hg
+7f0000800000-7f0000900000 rw-p 00000000 00:00 0 
+AnonHugePages:         0 kB
+";
+        assert_eq!(mapping_anon_huge_in(smaps, 0x7f0000001000), Some(6144 * 1024));
+        assert_eq!(mapping_anon_huge_in(smaps, 0x7f0000800000), Some(0));
+        assert_eq!(mapping_anon_huge_in(smaps, 0x1000), None);
     }
 
     #[test]

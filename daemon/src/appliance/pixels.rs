@@ -105,33 +105,11 @@ impl PixelArena {
         Some((slot * self.slot_bytes + off, len))
     }
 
-    /// Bytes of the mapping the kernel backs with huge pages now (`AnonHugePages` of its entry in
-    /// `/proc/self/smaps`); `None` when that cannot be read (no procfs) or there is no mapping.
+    /// Bytes of the mapping the kernel backs with huge pages now; `None` without procfs or
+    /// without a mapping.
     pub fn huge_bytes(&self) -> Option<u64> {
-        let map = self.map.as_ref()?;
-        let smaps = std::fs::read_to_string("/proc/self/smaps").ok()?;
-        anon_huge_bytes(&smaps, map.as_ptr() as usize)
+        super::memory::mapping_anon_huge(self.map.as_ref()?.as_ptr() as usize)
     }
-}
-
-/// `AnonHugePages` of the mapping that contains `addr`, from the text of a `smaps` file.
-fn anon_huge_bytes(smaps: &str, addr: usize) -> Option<u64> {
-    let mut inside = false;
-    for line in smaps.lines() {
-        // A mapping's header: "start-end perms offset dev inode [path]"; its fields: "Name: value".
-        if let Some((range, _)) = line.split_once(' ')
-            && let Some((a, b)) = range.split_once('-')
-            && let (Ok(a), Ok(b)) = (usize::from_str_radix(a, 16), usize::from_str_radix(b, 16))
-        {
-            inside = (a..b).contains(&addr);
-            continue;
-        }
-        if inside && let Some(v) = line.strip_prefix("AnonHugePages:") {
-            let kb: u64 = v.trim().trim_end_matches("kB").trim().parse().ok()?;
-            return Some(kb * 1024);
-        }
-    }
-    None
 }
 
 #[cfg(test)]
@@ -176,29 +154,6 @@ mod tests {
         assert!(PixelArena::new(1, &[usize::MAX, 2]).is_err());
     }
 
-    #[test]
-    fn smaps_parsing_finds_the_mapping_that_holds_the_address() {
-        let smaps = "\
-55d0c0000000-55d0c0021000 r--p 00000000 08:01 1 /usr/bin/x
-Size:                132 kB
-AnonHugePages:         0 kB
-7f0000000000-7f0000800000 rw-p 00000000 00:00 0 
-Size:               8192 kB
-Rss:                8192 kB
-AnonHugePages:      6144 kB
-VmFlags: rd wr mr mw me ac hg
-7f0000800000-7f0000900000 rw-p 00000000 00:00 0 
-AnonHugePages:         0 kB
-";
-        assert_eq!(anon_huge_bytes(smaps, 0x7f0000001000), Some(6144 * 1024));
-        assert_eq!(anon_huge_bytes(smaps, 0x7f0000800000), Some(0));
-        assert_eq!(anon_huge_bytes(smaps, 0x1000), None);
-    }
-
-    /// On a kernel that offers transparent huge pages the ring's memory must be on them: this is
-    /// what keeps the teardown after a SIGKILL short. Up to one huge page at each end may stay
-    /// small (alignment), and under memory fragmentation the kernel may fall back, so the test
-    /// asks for most of it, not all.
     /// Whether this test binary runs under a user-mode emulator of another architecture (qemu-user,
     /// as the CI runs the aarch64 unit tests): the emulator takes the advice without passing it to
     /// the kernel. The host's CPU type is in sysfs, which the emulator does not rewrite.
