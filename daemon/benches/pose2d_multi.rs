@@ -16,7 +16,8 @@
 //! per camera, all four cameras' frames of one set estimated side by side): wall time per 4-camera
 //! frame set, the same frames in all four cameras, with 1, 2 and 3 people in each, without the cap
 //! (`_nocap`) and with `max_landmark_runs` = 1 or 2 (`_cap1`, `_cap2`; the cameras stagger whom
-//! they defer, as in `run`).
+//! they defer, as in `run`); `_urgentN`: after each set, the first N persons of each camera's list
+//! are marked urgent, as the pipeline marks those within reach of a WARN or STOP.
 
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -33,6 +34,8 @@ use hrc_guard::safety::MAX_CAMERAS;
 use hrc_guard::tracking::CameraPersons;
 
 const FRAMES: usize = 40;
+/// The shipped `supervisor.pose2d_budget_ms`: a set over it is an overrun, a STOP.
+const BUDGET_MS: f64 = 80.0;
 
 fn frames(cam: &str) -> Vec<Frame> {
     let path =
@@ -138,16 +141,18 @@ fn run_stage(c: &mut Criterion) {
     let (one, two, three) =
         (there_and_back(frames("cam03")), there_and_back(frames("cam01")), there_and_back(three_people()));
     let sets = [
-        ("1_person_each_nocap", &one, 0),
-        ("2_persons_each_nocap", &two, 0),
-        ("3_persons_each_nocap", &three, 0),
-        ("2_persons_each_cap1", &two, 1),
-        ("3_persons_each_cap1", &three, 1),
-        ("3_persons_each_cap2", &three, 2),
+        ("1_person_each_nocap", &one, 0, 0),
+        ("2_persons_each_nocap", &two, 0, 0),
+        ("3_persons_each_nocap", &three, 0, 0),
+        ("2_persons_each_cap1", &two, 1, 0),
+        ("3_persons_each_cap1", &three, 1, 0),
+        ("3_persons_each_cap2", &three, 2, 0),
+        ("3_persons_each_cap2_urgent1", &three, 2, 1),
+        ("3_persons_each_cap2_urgent2", &three, 2, 2),
     ];
     let mut g = c.benchmark_group("run_stage_4cams");
     g.sample_size(10).measurement_time(Duration::from_secs(10)).warm_up_time(Duration::from_secs(2));
-    for (name, f, cap) in sets {
+    for (name, f, cap, urgent) in sets {
         let cfg = Pose2dConfig { max_landmark_runs: cap, ..Pose2dConfig::default() };
         let (w, h) = (f[0].width, f[0].height);
         let cams: Vec<(String, String)> = (0..4).map(|k| (format!("cam{k}"), String::new())).collect();
@@ -156,6 +161,7 @@ fn run_stage(c: &mut Criterion) {
         let mut set = FrameSet { reference_ns: 0, members: [None; MAX_CAMERAS], count: 4, skew_ns: 0 };
         let mut out: [CameraPersons; MAX_CAMERAS] = std::array::from_fn(|_| CameraPersons::empty(0));
         let (mut i, mut persons, mut sets_done) = (0usize, 0usize, 0usize);
+        let mut walls: Vec<f64> = Vec::with_capacity(4096);
         g.bench_function(name, |b| {
             b.iter(|| {
                 let frame = &f[i % f.len()];
@@ -165,14 +171,32 @@ fn run_stage(c: &mut Criterion) {
                     set.members[k] = Some(Member { timestamp_ns: ts, slot: i as u32 });
                 }
                 set.reference_ns = ts;
+                // What the pipeline checks against the budget: the stage's call alone.
+                let t0 = std::time::Instant::now();
                 stage.detect(&set, &shared, &mut out);
+                let wall_ms = t0.elapsed().as_secs_f64() * 1e3;
+                for (k, o) in out.iter().enumerate().take(4) {
+                    let hint: [bool; 8] = std::array::from_fn(|j| j < urgent);
+                    stage.set_urgent(k, &hint[..o.persons.len().min(8)]);
+                }
                 persons += out.iter().map(|o| o.persons.len()).sum::<usize>();
                 sets_done += 1;
                 i += 1;
                 black_box(&out);
+                walls.push(wall_ms);
             })
         });
-        eprintln!("{name}: {:.2} persons per 4-camera set", persons as f64 / sets_done.max(1) as f64);
+        walls.sort_by(f64::total_cmp);
+        let q = |f: f64| walls.get(((walls.len() as f64 * f) as usize).min(walls.len().saturating_sub(1))).copied();
+        let over = walls.iter().filter(|&&w| w > BUDGET_MS).count();
+        eprintln!(
+            "{name}: {:.2} persons per 4-camera set; `detect` per set median {:.1} ms, p99 {:.1}, max {:.1}; {over} of {} sets over {BUDGET_MS} ms",
+            persons as f64 / sets_done.max(1) as f64,
+            q(0.5).unwrap_or(f64::NAN),
+            q(0.99).unwrap_or(f64::NAN),
+            walls.last().copied().unwrap_or(f64::NAN),
+            walls.len()
+        );
     }
     g.finish();
 }

@@ -5,8 +5,9 @@
 //!
 //! The point of it: with the robot placed beside the bystander, a box that guards only the
 //! participant (`pose-associated`) runs the robot, and ours stops it, naming the bystander.
-//! And the pipeline tells the 2D stage which of each camera's persons fed a track near the robot
-//! (they are run on every frame whatever the stage's cap on landmark runs).
+//! And the pipeline tells the 2D stage which of each camera's persons fed a track the engine could
+//! soon put in WARN or STOP, or no track (they are run on every frame whatever the stage's cap on
+//! landmark runs).
 
 mod appliance_common;
 
@@ -68,6 +69,13 @@ fn the_participant_and_the_bystander_are_both_tracked_and_the_robot_runs_when_bo
     assert!((2.5..4.5).contains(&apart), "the bystander stands ~3.4 m behind: {apart:.2} m");
     assert_eq!(r.shared.persons.load(Relaxed), 2);
     assert_eq!(r.shared.decision.load().state, WireState::Run, "robot 20 m away");
+    // The pipeline's part of T_r runs from the previous set's capture (the sets come a frame
+    // period apart here): an event just after one capture is first seen in the next set.
+    let s_p = r.run.decision().unwrap().s_p;
+    let pipeline_ms = s_p.t_r_s * 1e3 - 20.0 - 100.0; // the guest config's output latency, robot reaction
+    let period_ms = 1e3 / f64::from(appliance_common::FPS);
+    assert!(pipeline_ms >= period_ms - 1.0, "pipeline latency {pipeline_ms:.1} ms, sets {period_ms:.1} ms apart");
+    assert!(pipeline_ms < 10.0 * period_ms, "pipeline latency {pipeline_ms:.1} ms");
     // Identities hold frame to frame.
     let later = settle(&mut r, 20);
     let ids = |t: &[(u32, usize, [f64; 3])]| t.iter().map(|t| t.0).collect::<Vec<_>>();
@@ -148,7 +156,7 @@ fn watched_rig(dir: &std::path::Path, safety: SafetyConfig) -> (Rig, Hints) {
 }
 
 #[test]
-fn the_2d_stage_is_told_which_persons_fed_a_track_near_the_robot() {
+fn the_2d_stage_is_told_which_persons_the_engine_could_soon_stop_for() {
     let _serial = appliance_common::serial();
     let tmp = tempfile::tempdir().unwrap();
     // Robot 20 m away: before their tracks are born the persons are urgent (not accounted for);
@@ -164,35 +172,61 @@ fn the_2d_stage_is_told_which_persons_fed_a_track_near_the_robot() {
         }
     }
 
-    // The robot beside the bystander, and "near" = within 1 m of its reach: the bystander (in the
-    // reach) is urgent in the two cameras that see them; the participant (~2.4 m from the reach)
-    // is not.
+    // The robot beside the bystander, with the shipped `low_confidence_within_m = 3.0`. Urgency
+    // follows the engine's own margin, so it depends on the robot: the bystander (in the reach)
+    // is urgent in the two cameras that see them either way; the participant, ~2.4 m from the
+    // reach (within the 3 m at which a doubt would stop the robot, which is what made them urgent
+    // before), is urgent beside a 1 m/s robot (S_p ~1.6 m + the 0.5 m warn band leave less than
+    // the band) and not beside a 0.25 m/s one that stops in 100 ms (S_p ~0.8 m).
     let tmp2 = tempfile::tempdir().unwrap();
     let mut probe = rig_with(tmp2.path().join("p"), "pose", guest_safety(), 4);
     let bystander = *settle(&mut probe, 30).iter().find(|t| t.1 == 2).expect("bystander track");
-    let text = std::fs::read_to_string(format!("{ROOT}/tests/vm/guest/safety.toml")).unwrap();
-    let near = text
-        .replace("low_confidence_within_m = 3.0", "low_confidence_within_m = 1.0")
-        .replace("base_m = [20.0, 0.0, 0.0]", &format!("base_m = [{}, {}, 0.0]", bystander.2[0], bystander.2[1]));
-    assert!(
-        !near.contains("low_confidence_within_m = 3.0") && !near.contains("[20.0, 0.0"),
-        "the guest config changed"
-    );
-    let (mut r, hints) = watched_rig(&tmp2.path().join("near"), SafetyConfig::from_toml_str(&near, "near").unwrap());
-    settle(&mut r, 30);
     let rig = RigSource::parse(&format!("pose2sim:{ROOT}/data/pose2sim-demo/calibration/Calib_qualisys.toml"))
         .unwrap()
         .load()
         .unwrap();
-    let tracker = r.run.tracker().unwrap();
-    let by = tracker.tracks().iter().filter(|t| t.is_live()).find(|t| t.views_used() == 2).expect("bystander track");
-    let h = hints.lock().unwrap();
-    for (c, name) in NAMES.iter().enumerate() {
-        let hint = h.0[c].as_ref().expect("a hint");
-        let marked: Vec<usize> = (0..hint.len()).filter(|&i| hint[i]).collect();
-        match by.view(rig.index_of_loose(name).unwrap()) {
-            Some(i) => assert_eq!(marked, [i as usize], "{name}: the bystander's person, only ({hint:?})"),
-            None => assert!(marked.is_empty(), "{name}: the participant is not near ({hint:?})"),
+    for slow in [false, true] {
+        let text = std::fs::read_to_string(format!("{ROOT}/tests/vm/guest/safety.toml")).unwrap();
+        let mut near = text
+            .replace("base_m = [20.0, 0.0, 0.0]", &format!("base_m = [{}, {}, 0.0]", bystander.2[0], bystander.2[1]));
+        if slow {
+            near = near
+                .replace("max_speed_mps = 1.0", "max_speed_mps = 0.25")
+                .replace("stop_time_ms = 300", "stop_time_ms = 100");
+        }
+        assert!(
+            near.contains("low_confidence_within_m = 3.0")
+                && !near.contains("[20.0, 0.0")
+                && (!slow || near.contains("max_speed_mps = 0.25") && near.contains("stop_time_ms = 100")),
+            "the guest config changed"
+        );
+        let (mut r, hints) =
+            watched_rig(&tmp2.path().join(format!("near{slow}")), SafetyConfig::from_toml_str(&near, "near").unwrap());
+        settle(&mut r, 30);
+        let tracker = r.run.tracker().unwrap();
+        let live: Vec<_> = tracker.tracks().iter().filter(|t| t.is_live()).collect();
+        let by = live.iter().find(|t| t.views_used() == 2).expect("bystander track");
+        let part = live.iter().find(|t| t.views_used() >= 3).expect("participant track");
+        // The participant's nearest joint to the reach cylinder (radius 1 m about the base).
+        let reach = part
+            .pose()
+            .joints
+            .iter()
+            .flatten()
+            .map(|j| dist_xy(j.position_m, [bystander.2[0], bystander.2[1], 0.0]) - 1.0)
+            .fold(f64::INFINITY, f64::min);
+        assert!((1.5..3.0).contains(&reach), "participant {reach:.2} m from the reach: within low_confidence_within_m");
+        let h = hints.lock().unwrap();
+        for (c, name) in NAMES.iter().enumerate() {
+            let hint = h.0[c].as_ref().expect("a hint");
+            let marked: Vec<usize> = (0..hint.len()).filter(|&i| hint[i]).collect();
+            let cam = rig.index_of_loose(name).unwrap();
+            let mut expect: Vec<usize> = by.view(cam).into_iter().map(usize::from).collect();
+            if !slow {
+                expect.extend(part.view(cam).map(usize::from));
+            }
+            expect.sort();
+            assert_eq!(marked, expect, "{name}, slow robot {slow}: urgent persons ({hint:?})");
         }
     }
 }

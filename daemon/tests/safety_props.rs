@@ -159,6 +159,62 @@ proptest! {
     }
 }
 
+/// Zones and rules besides the hazard, so that every kind of margin takes part.
+const ZONES_AND_RULES: &str = r#"
+[[zones]]
+name = "rack"
+kind = "stop"
+shape = "box"
+min_m = [3.0, 2.0, 0.0]
+max_m = [4.0, 3.0, 2.0]
+[[zones]]
+name = "aisle"
+kind = "warn"
+shape = "box"
+min_m = [-4.0, -4.0, 0.0]
+max_m = [-3.0, 4.0, 2.0]
+[[rules]]
+activity = "working_overhead"
+action = "stop"
+within_m = 2.0
+[[rules]]
+activity = "walking"
+action = "warn"
+within_m = 2.5
+[[rules]]
+activity = "lifting"
+action = "margin"
+extra_c_m = 0.5
+"#;
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    /// The margin the 2D stage's schedule reads (issue 8) is the engine's own assessment: a person
+    /// alone is short of every WARN and STOP condition (the instant demand is RUN) exactly when
+    /// their proximity margin is positive, and a RUN holds at an offset below the margin.
+    #[test]
+    fn the_proximity_margin_is_positive_exactly_when_a_person_alone_demands_run(
+        joints in proptest::array::uniform15(joint_strategy()),
+        activity in activity_strategy(),
+        latency_ms in 0.0..150.0f64,
+        robot_speed in proptest::option::of(0.0..2.0f64),
+    ) {
+        let mut rig = Rig::start(config(ZONES_AND_RULES));
+        rig.health.pipeline_latency_ms = latency_ms;
+        rig.robot.speed_mps = robot_speed;
+        let pose = Pose3D { timestamp_ns: rig.t_ns + FRAME_NS, joints };
+        let person = PersonInput { id: 1, pose, activity };
+        let d = rig.step(&[person]);
+        let near = rig.engine.proximity(&person, latency_ms, robot_speed);
+        let nearest = joints.iter().flatten().map(|j| distance_to_envelope(j.position_m)).fold(f64::INFINITY, f64::min);
+        prop_assert!((near.reach_m - nearest).abs() < 1e-6 || near.reach_m == nearest, "{:?} vs {}", near, nearest);
+        if !matches!(d.cause, Some(Cause::Fault(_))) {
+            prop_assert_eq!(d.instant == State::Run, near.margin_m > 0.0, "{:?} {:?}", near, d);
+        }
+    }
+}
+
 #[test]
 fn the_bound_is_tight_enough_to_matter() {
     // Guard against a vacuous property: a standing person just inside the bound is a STOP, just

@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use hal::frame::Frame;
 
-use crate::pose2d::multi::MultiPoseEstimator;
+use crate::pose2d::multi::{MultiPoseEstimator, max_wait_frames};
 use crate::pose2d::runtime::Pose2dConfig;
 use crate::safety::MAX_CAMERAS;
 use crate::tracking::{CameraPersons, MAX_PERSONS_PER_CAMERA};
@@ -95,6 +95,7 @@ pub struct BlazePose {
     workers: Vec<Arc<Worker>>,
     threads: Vec<JoinHandle<()>>,
     failed: bool,
+    max_wait_frames: usize,
 }
 
 impl std::fmt::Debug for BlazePose {
@@ -133,7 +134,8 @@ impl BlazePose {
             );
             workers.push(w);
         }
-        Ok(BlazePose { workers, threads, failed: false })
+        let max_wait_frames = max_wait_frames(cfg.max_persons, cfg.max_landmark_runs);
+        Ok(BlazePose { workers, threads, failed: false, max_wait_frames })
     }
 
     fn fail(&mut self, set: &FrameSet, out: &mut [CameraPersons; MAX_CAMERAS]) {
@@ -160,6 +162,9 @@ impl Pose2dStage for BlazePose {
     }
     fn present(&self) -> bool {
         !self.failed
+    }
+    fn max_wait_frames(&self) -> usize {
+        self.max_wait_frames
     }
     fn set_urgent(&mut self, camera: usize, urgent: &[bool]) {
         let Some(w) = self.workers.get(camera) else { return };

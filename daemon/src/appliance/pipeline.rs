@@ -1,9 +1,10 @@
 //! The pipeline thread: frame events -> frame sets -> 2D stage (every person per camera) ->
 //! tracker (cross-view association, one particle filter and one activity window per person) ->
 //! safety engine (the most restrictive over all persons, plus the tracker's doubts: a person it
-//! cannot account for near the robot stops it) -> published decision. After the tracker, the 2D
-//! stage is told which of each camera's persons fed a track near the robot (or no track), so that
-//! its cap on landmark runs never makes that person wait. It decides on every new set
+//! cannot account for near the robot stops it) -> published decision. After the decision, the 2D
+//! stage is told which of each camera's persons fed a track the engine could put in WARN or STOP
+//! before their next landmark run (or fed no track), so that its cap on landmark runs never makes
+//! that person wait. It decides on every new set
 //! and, when no set comes, at least once a frame period with the health it sees (so a dead camera
 //! reaches the engine as `camera_stale`). After start-up it allocates nothing.
 
@@ -18,7 +19,9 @@ use hal::clock::kernel_monotonic_ns;
 use crate::safety::{
     CameraHealth, Cause, Decision, DecisionInput, Engine, Fault, MAX_CAMERAS, PersonInput, RobotState, StageHealth,
 };
-use crate::tracking::{CameraPersons, MAX_PERSONS_PER_CAMERA, MAX_TRACKS, Tracker, doubt_fault, urgent_persons};
+use crate::tracking::{
+    CameraPersons, MAX_PERSONS_PER_CAMERA, MAX_TRACKS, Tracker, doubt_fault, is_urgent, urgency_band_m, urgent_persons,
+};
 
 use super::capture::FrameEvent;
 use super::frameset::Assembler;
@@ -81,12 +84,19 @@ pub struct Running {
     rig_frame: Vec<CameraPersons>,
     /// Per appliance camera: which of its persons fed a track near the robot (the 2D stage's hint).
     urgent: [bool; MAX_PERSONS_PER_CAMERA],
+    /// Per track of the tracker's pool: whether it is urgent ([`is_urgent`]).
+    urgent_track: [bool; MAX_TRACKS],
+    /// [`urgency_band_m`] for the stage's schedule, m.
+    urgency_band_m: f64,
     persons: heapless::Vec<PersonInput, MAX_TRACKS>,
     doubt: Option<Fault>,
     doubt_logged: Option<Instant>,
     pose2d_over: bool,
     fusion_over: bool,
+    /// The pipeline's part of the reaction time for the next decision, ms: see [`Running::step`].
     latency_ms: f64,
+    /// Capture time of the last set decided on (the previous one, while deciding on a new one).
+    last_set_ns: Option<u64>,
     last_decision: Instant,
     decision: Option<Decision>,
     stale_ns: u64,
@@ -110,6 +120,16 @@ impl Pipeline {
         let n = self.shared.cameras.len();
         let stale_ns = (self.engine.config().faults.camera_stale_ms * 1e6) as u64;
         let rig_cameras = self.tracker.as_ref().map_or(0, |(t, _)| t.rig_cameras());
+        // A set that takes longer than both budgets is an overrun (a STOP), so a person's views
+        // are at most this stale: the sets the stage may make them wait, and the next one.
+        let set_s = (self.pose2d_budget_us + self.fusion_budget_us) as f64 * 1e-6;
+        let stale_s = (self.stage.max_wait_frames() + 1) as f64 * set_s;
+        let urgency_band_m = urgency_band_m(self.engine.config(), stale_s);
+        tracing::info!(
+            urgency_band_m,
+            stale_ms = stale_s * 1e3,
+            "pipeline: a tracked person within this of a WARN or STOP condition is looked at on every frame"
+        );
         Running {
             n,
             period: Duration::from_nanos(1_000_000_000 / u64::from(self.fps)),
@@ -117,12 +137,15 @@ impl Pipeline {
             poses: std::array::from_fn(|_| CameraPersons::empty(0)),
             rig_frame: vec![CameraPersons::empty(0); rig_cameras],
             urgent: [false; MAX_PERSONS_PER_CAMERA],
+            urgent_track: [false; MAX_TRACKS],
+            urgency_band_m,
             persons: heapless::Vec::new(),
             doubt: None,
             doubt_logged: None,
             pose2d_over: false,
             fusion_over: false,
             latency_ms: 0.0,
+            last_set_ns: None,
             last_decision: Instant::now(),
             decision: None,
             stale_ns,
@@ -198,15 +221,6 @@ impl Running {
                     );
                     self.doubt_logged = Some(Instant::now());
                 }
-                // Persons near the robot, or not yet accounted for, are looked at on every frame,
-                // whatever the 2D stage's cap.
-                for (c, &r) in rig_idx.iter().enumerate().take(n) {
-                    if set.members[c].is_some() {
-                        let k = self.poses[c].persons.len().min(MAX_PERSONS_PER_CAMERA);
-                        urgent_persons(self.p.engine.config(), tracker.tracks(), r, &mut self.urgent[..k]);
-                        self.p.stage.set_urgent(c, &self.urgent[..k]);
-                    }
-                }
                 tracker.persons(&mut self.persons);
                 shared.persons.store(self.persons.len() as u64, Relaxed);
             }
@@ -218,7 +232,17 @@ impl Running {
             shared.last_skew_us.store(set.skew_ns / 1000, Relaxed);
             shared.sets.fetch_add(1, Relaxed);
             shared.decision_frame_ns.store(set.reference_ns, Relaxed);
-            self.latency_ms = kernel_monotonic_ns().saturating_sub(set.reference_ns) as f64 * 1e-6;
+            // The reaction time T_r holds the pipeline's part as the time from the capture of the
+            // previous set to this decision, not from this set's: something that happens just
+            // after one set's exposure is first seen in the next set (the sampling period, here
+            // the stage's pace or the frame period, whichever is longer), then decided on. The
+            // first set counts one frame period before it.
+            let previous_ns = self
+                .last_set_ns
+                .filter(|&t| t < set.reference_ns)
+                .unwrap_or(set.reference_ns.saturating_sub(self.period.as_nanos() as u64));
+            self.last_set_ns = Some(set.reference_ns);
+            self.latency_ms = kernel_monotonic_ns().saturating_sub(previous_ns) as f64 * 1e-6;
         }
         if set.is_none() && self.last_decision.elapsed() < self.period {
             shared.pipeline_heartbeat_ns.store(kernel_monotonic_ns(), Relaxed);
@@ -234,7 +258,10 @@ impl Running {
             model_present: self.p.stage.present(),
             calibration_present: self.p.tracker.is_some(),
             clock_monotonic: true,
-            pipeline_latency_ms: self.latency_ms,
+            // Without a new set the newest data only gets older.
+            pipeline_latency_ms: self
+                .latency_ms
+                .max(self.last_set_ns.map_or(0.0, |t| now.saturating_sub(t) as f64 * 1e-6)),
         };
         for (h, cam) in health.cameras.iter_mut().zip(&shared.cameras) {
             let last = cam.last_frame_ns.load(Relaxed);
@@ -251,6 +278,27 @@ impl Running {
             manual_reset: false,
         };
         let d = self.p.engine.decide_with(&input, self.doubt);
+        // With the engine's speeds of this set: persons it could put in WARN or STOP before their
+        // next landmark run, or not yet accounted for, are looked at on every frame, whatever
+        // the 2D stage's cap.
+        if let (Some(set), Some((tracker, rig_idx))) = (&set, &self.p.tracker) {
+            let cfg = self.p.engine.config();
+            for (u, t) in self.urgent_track.iter_mut().zip(tracker.tracks()) {
+                *u = t.is_live()
+                    && self.persons.iter().find(|p| p.id == t.id()).is_none_or(|p| {
+                        let latency_ms = input.health.pipeline_latency_ms;
+                        let near = self.p.engine.proximity(p, latency_ms, input.robot.speed_mps);
+                        is_urgent(cfg, &near, self.urgency_band_m)
+                    });
+            }
+            for (c, &r) in rig_idx.iter().enumerate().take(n) {
+                if set.members[c].is_some() {
+                    let k = self.poses[c].persons.len().min(MAX_PERSONS_PER_CAMERA);
+                    urgent_persons(tracker.tracks(), &self.urgent_track, r, &mut self.urgent[..k]);
+                    self.p.stage.set_urgent(c, &self.urgent[..k]);
+                }
+            }
+        }
         // Before the first decision the box is in STOP with no cause.
         let (was_state, was_cause) =
             self.decision.map_or((crate::safety::State::Stop, None), |p| (p.state, p.cause.map(|c| c.kind())));

@@ -42,6 +42,11 @@ pub trait Pose2dStage: Send {
     /// into `out[camera]`) that the tracker puts near the robot, to be looked at on every frame
     /// whatever the stage's schedule. Stages without a schedule ignore it. Must not allocate.
     fn set_urgent(&mut self, _camera: usize, _urgent: &[bool]) {}
+    /// The most sets in a row a tracked person the pipeline did not mark urgent can go unreported
+    /// in one camera under the stage's schedule (0: everyone is reported on every set).
+    fn max_wait_frames(&self) -> usize {
+        0
+    }
 }
 
 /// Resets every camera's list: members at their timestamps, the others at 0.

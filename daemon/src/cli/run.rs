@@ -138,7 +138,7 @@ pub fn load_stage(
                 max_landmark_runs = pcfg.max_landmark_runs,
                 detect_every_frames = pcfg.detect_every_frames,
                 detector_tile_px = pcfg.detector_tile_px,
-                "2D stage: BlazePose, every person per camera (landmark runs capped per frame; persons near the robot on every frame)"
+                "2D stage: BlazePose, every person per camera (landmark runs capped per frame; persons within reach of a WARN or STOP, or not yet tracked, on every frame)"
             );
             Box::new(BlazePose::load(&pcfg, names.len(), cfg.capture.width, cfg.capture.height)?)
         }

@@ -9,14 +9,14 @@
 //! number of people in view. When more persons are tracked than the cap, [`select_runs`] picks
 //! the slots whose last run is oldest (staleness round-robin; ties by the track's age, rotated by
 //! the camera's index so that the cameras of a rig do not all skip the same person on the same
-//! frame), and a slot waits at most `ceil(tracked / cap) - 1` frames. A deferred slot keeps its ROI
+//! frame), and a slot waits at most [`max_wait_frames`] frames. A deferred slot keeps its ROI
 //! and stays tracked: it is not reported on that frame (the 3D tracker gets one view fewer of that
 //! person), a detection centred on its ROI is still that person, and a person run this frame that
 //! is the same body as an older deferred slot's last pose is merged into it. Slots the pipeline
-//! marks urgent ([`MultiPoseEstimator::set_urgent`]: a person near the robot, or one the tracker
-//! has not accounted for) are run on every frame over the cap, and so is a slot on its first
-//! [`NEW_SLOT_FRAMES`] frames (the tracker confirms a person seen in consecutive sets); the cap
-//! bounds the others.
+//! marks urgent ([`MultiPoseEstimator::set_urgent`]: a person within reach of a WARN or STOP, or
+//! one the tracker has not accounted for) are run on every frame, and so is a slot on its first
+//! [`NEW_SLOT_FRAMES`] frames (the tracker confirms a person seen in consecutive sets); they count
+//! against the cap, and the others share what is left of it, at least one run a frame.
 //!
 //! The detector looks at "squares": the whole frame (letterboxed, as the single-person path) and
 //! a grid of tiles of `detector_tile_px` (a person at the back of the room is too small for the
@@ -570,30 +570,41 @@ fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
 }
 
 /// Which of `n = last_run.len()` tracked slots (in the order of their age, oldest first) get a
-/// landmark run this frame: `run[i]` is set for every urgent slot, and for the `cap` non-urgent
-/// ones whose `last_run` (frame number of their last run) is oldest; ties go to the older track,
-/// the order rotated by `camera_offset` (camera k's round-robin starts at its k-th slot, mod n).
-/// With `cap` = 0, or no more non-urgent slots than `cap`, every slot runs.
+/// landmark run this frame: `run[i]` is set for every urgent slot, which count against `cap`, and
+/// for the non-urgent ones whose `last_run` (frame number of their last run) is oldest, as many as
+/// the cap leaves but at least one while there are any (so that no slot waits without bound when
+/// `cap` or more are urgent); ties go to the older track, the order rotated by `camera_offset`
+/// (camera k's round-robin starts at its k-th slot, mod n). With `cap` = 0, or no more slots than
+/// `cap`, every slot runs. A frame costs at most `max(cap, urgent + 1)` runs.
 ///
-/// Why this bound holds: a non-urgent slot not picked on a frame saw `cap` slots picked before it,
-/// each with a last run no later than its own; after being run they come after it. So it is picked
-/// within `ceil(m / cap) - 1` frames of waiting, `m` the non-urgent slots (slots born later, or
-/// just run, queue behind it), which is at most `ceil(n / cap) - 1`.
+/// Why the wait is bounded ([`max_wait_frames`]): a non-urgent slot not picked on a frame saw at
+/// least one slot picked before it with a last run no later than its own, which then comes after
+/// it; urgent slots run on every frame and so also come after it. So the slots ahead of it, at
+/// most `n - 1`, fall by at least `max(cap - u, 1)` on each frame it waits (`u` that frame's
+/// urgent ones, who are not ahead of it).
 pub fn select_runs(last_run: &[u64], urgent: &[bool], cap: usize, camera_offset: usize, run: &mut [bool]) {
     let n = last_run.len();
-    let others = (0..n).filter(|&i| !urgent[i]).count();
-    if cap == 0 || others <= cap {
+    if cap == 0 || n <= cap {
         run[..n].fill(true);
         return;
     }
     run[..n].copy_from_slice(&urgent[..n]);
+    let u = urgent[..n].iter().filter(|&&x| x).count();
     let rotated = |i: usize| (i + n - camera_offset % n) % n;
-    for _ in 0..cap {
+    for _ in 0..cap.saturating_sub(u).max(1) {
         let next = (0..n).filter(|&i| !run[i]).min_by_key(|&i| (last_run[i], rotated(i)));
         if let Some(i) = next {
             run[i] = true;
         }
     }
+}
+
+/// The most frames in a row a tracked, non-urgent person can go without a landmark run under
+/// [`select_runs`] with at most `n` slots and `cap` (0 = no cap): `n - cap` when the cap binds
+/// (the worst case is `cap - 1` urgent slots, leaving one run a frame for the `n - cap + 1` others),
+/// else 0.
+pub fn max_wait_frames(n: usize, cap: usize) -> usize {
+    if cap == 0 { 0 } else { n.saturating_sub(cap) }
 }
 
 /// Checks `max_persons`, `detector_tile_px` and `max_landmark_runs` (called by
@@ -691,16 +702,20 @@ mod tests {
         assert_eq!(picked(&[5, 5, 5, 5], &none, 1, 1), [1]);
         assert_eq!(picked(&[5, 5, 5, 5], &none, 2, 3), [0, 3]);
         assert_eq!(picked(&[5, 5, 5, 5], &none, 1, 6), [2], "offset modulo the slots");
-        // Urgent slots run over the cap; the cap bounds the others.
+        // Urgent slots always run and count against the cap; the others get what it leaves, at
+        // least one run a frame.
         assert_eq!(picked(&[1, 9, 9, 9], &[false, true, true, false], 1, 0), [0, 1, 2]);
         assert_eq!(picked(&[1, 2, 3], &[true, true, true], 1, 0), [0, 1, 2]);
         assert_eq!(picked(&[1, 2, 3], &[true, false, false], 1, 0), [0, 1]);
+        assert_eq!(picked(&[1, 2, 3], &[false, true, false], 2, 0), [0, 1], "one urgent of three: two runs");
+        assert_eq!(picked(&[3, 2, 1, 4], &[false, true, false, false], 2, 0), [1, 2]);
+        assert_eq!(picked(&[3, 2, 1, 4], &[true, true, false, false], 2, 0), [0, 1, 2], "cap reached: one more");
     }
 
     /// Simulates the schedule over frames with slots coming and going, urgent ones included, and
     /// checks the wait bound and the per-frame run count.
     #[test]
-    fn no_slot_waits_longer_than_ceil_tracked_over_cap_minus_one() {
+    fn no_slot_waits_longer_than_max_wait_frames() {
         let mut rng = crate::rng::Rng::new(7);
         for cap in 1..=3usize {
             for offset in 0..4 {
@@ -720,8 +735,11 @@ mod tests {
                     let last: Vec<u64> = slots.iter().map(|s| s.0).collect();
                     let urgent: Vec<bool> = slots.iter().map(|s| s.1).collect();
                     let run = picked(&last, &urgent, cap, offset);
-                    let others_run = run.iter().filter(|&&i| !urgent[i]).count();
-                    assert!(others_run <= cap, "frame {frame}: {others_run} non-urgent runs over cap {cap}");
+                    let u = urgent.iter().filter(|&&x| x).count();
+                    if slots.len() > cap {
+                        let most = cap.max(u + 1).min(slots.len());
+                        assert!(run.len() <= most, "frame {frame}: {} runs, {u} urgent, cap {cap}", run.len());
+                    }
                     let n = slots.len();
                     for (i, s) in slots.iter_mut().enumerate() {
                         s.3 = s.3.max(n);
@@ -729,7 +747,7 @@ mod tests {
                             (s.0, s.2, s.3) = (frame, 0, 0);
                         } else {
                             s.2 += 1;
-                            let bound = (s.3 as u64).div_ceil(cap as u64) - 1;
+                            let bound = max_wait_frames(s.3, cap) as u64;
                             assert!(s.2 <= bound, "frame {frame}, cap {cap}: slot {i} waited {} > {bound}", s.2);
                         }
                     }

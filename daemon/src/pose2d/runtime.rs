@@ -110,17 +110,17 @@ pub struct Pose2dConfig {
     pub max_persons: usize,
     /// Multi-person mode: most landmark runs on tracked persons per camera frame (0 = no cap:
     /// every tracked person on every frame). Over the cap the persons take turns, the one whose
-    /// last run is oldest first (see [`super::multi`]): with `n` tracked each is reported at least
-    /// every `ceil(n / cap)` frames, and a person the pipeline marks urgent (near the robot) is run
-    /// on every frame over the cap. Default 2: the landmark model is ~24 ms of CPU per person
-    /// (one run per person and frame), and on the 2-core x86_64 measured here, 4 cameras with 2
-    /// persons each take 60.8 ms per frame set, 3 each 82.3 ms, over the shipped 80 ms
-    /// `supervisor.pose2d_budget_ms` (an overrun is a STOP); with the cap a third or fourth person
-    /// costs no landmark runs, only a view fewer per set for some person (each person is still
-    /// seen by most cameras on each set: the cameras stagger whom they defer). Not capped: a
-    /// newcomer's runs on its first [`super::multi::NEW_SLOT_FRAMES`] frames (so that the tracker
-    /// can confirm it), and the persons the pipeline marks urgent (near the robot, or not yet
-    /// accounted for by the tracker): with more of those than the cap the cost is not bounded.
+    /// last run is oldest first (see [`super::multi`]); persons the pipeline marks urgent (within
+    /// reach of a WARN or STOP, or not yet accounted for by the tracker) and a newcomer on its
+    /// first [`super::multi::NEW_SLOT_FRAMES`] frames (so that the tracker can confirm it) run on
+    /// every frame and count against the cap, the others share what it leaves, at least one run a
+    /// frame: a frame costs at most `max(cap, urgent + 1)` runs and a non-urgent person waits at
+    /// most `n - cap` frames ([`super::multi::max_wait_frames`]). Default 2: the landmark model is
+    /// most of the stage's cost (one run per person and frame); on the 2-core x86_64 measured
+    /// here (idle), 4 cameras with 2 persons each take 70.8 ms per frame set, 3 each 97.5 ms, over
+    /// the shipped 80 ms `supervisor.pose2d_budget_ms` (an overrun is a STOP), and 3 each at cap 2
+    /// 67.9 ms (each person is still seen by most cameras on each set: the cameras stagger whom
+    /// they defer). With more urgent persons in one camera than the cap, the cost is not bounded.
     pub max_landmark_runs: usize,
     /// Multi-person mode: every this many frames the detector looks at one more square (the whole
     /// frame every other time, a tile in between) for newcomers; it also runs whenever a tracked

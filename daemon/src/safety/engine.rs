@@ -42,6 +42,16 @@ impl Engine {
         &self.cfg
     }
 
+    /// How near `person` is to making the engine act, with the speeds of the last decision and
+    /// the measured pipeline latency and robot speed as [`DecisionInput`] gives them. The same
+    /// assessment as a decision's, for one person; allocates nothing.
+    pub fn proximity(&self, person: &PersonInput, pipeline_latency_ms: f64, robot_speed_mps: Option<f64>) -> Proximity {
+        let ctx = SpContext::new(&self.cfg.separation, &self.cfg.robot, pipeline_latency_ms, robot_speed_mps);
+        let mut a = Assessment::empty();
+        let (reach_m, confidence) = assess_person(&self.cfg, &self.speeds, &ctx, person, &mut a);
+        Proximity { margin_m: a.engage_margin_m(&self.cfg), reach_m, confidence }
+    }
+
     /// Decides one frame.
     pub fn decide(&mut self, input: &DecisionInput<'_>) -> Decision {
         self.decide_with(input, None)
@@ -64,6 +74,21 @@ impl Engine {
         let instant = engage.state();
         Decision { timestamp_ns: now, state, cause, hold, instant, min_separation_m: a.min_separation_m, s_p: a.s_p }
     }
+}
+
+/// How near one person is to making the engine act ([`Engine::proximity`]): what the 2D stage's
+/// scheduling needs to know to let a person wait for a landmark run (issue 8).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Proximity {
+    /// By how much, m, the person is short of a WARN or STOP condition: the least of their
+    /// separation margin beyond the warn band, their distance to a stop or warn zone and to an
+    /// activity rule's distance; at most 0 while one holds; infinite for a pose with no joint.
+    pub margin_m: f64,
+    /// Distance of the nearest joint to the reach envelope, m (infinite for a pose with no joint).
+    pub reach_m: f64,
+    /// Mean joint confidence over all joints (missing ones count 0), as
+    /// `faults.min_pose_confidence` is checked.
+    pub confidence: f64,
 }
 
 /// The smallest margin of one kind of condition and what produced it. The condition holds at a
@@ -107,6 +132,29 @@ struct Assessment {
 }
 
 impl Assessment {
+    fn empty() -> Assessment {
+        Assessment {
+            separation: Worst::NONE,
+            stop_zone: Worst::NONE,
+            warn_zone: Worst::NONE,
+            stop_rule: Worst::NONE,
+            warn_rule: Worst::NONE,
+            min_separation_m: f64::INFINITY,
+            s_p: SpTerms::default(),
+            low_confidence: None,
+        }
+    }
+
+    /// The smallest offset at which [`Assessment::level`] would no longer be RUN: every
+    /// condition of `level` holds at offset `h` exactly when its margin is at most `h`.
+    fn engage_margin_m(&self, cfg: &SafetyConfig) -> f64 {
+        (self.separation.margin_m - cfg.separation.warn_margin_m)
+            .min(self.stop_zone.margin_m)
+            .min(self.warn_zone.margin_m)
+            .min(self.stop_rule.margin_m)
+            .min(self.warn_rule.margin_m)
+    }
+
     /// The frame's demand with every threshold widened by `offset_m`.
     fn level(&self, cfg: &SafetyConfig, offset_m: f64) -> Level {
         let stop = self.separation.hit(offset_m).or(self.stop_zone.hit(offset_m)).or(self.stop_rule.hit(offset_m));
@@ -122,23 +170,22 @@ impl Assessment {
 
 fn assess(cfg: &SafetyConfig, speeds: &SpeedTracker, input: &DecisionInput<'_>) -> Assessment {
     let ctx = SpContext::new(&cfg.separation, &cfg.robot, input.health.pipeline_latency_ms, input.robot.speed_mps);
-    let mut a = Assessment {
-        separation: Worst::NONE,
-        stop_zone: Worst::NONE,
-        warn_zone: Worst::NONE,
-        stop_rule: Worst::NONE,
-        warn_rule: Worst::NONE,
-        min_separation_m: f64::INFINITY,
-        s_p: SpTerms::default(),
-        low_confidence: None,
-    };
+    let mut a = Assessment::empty();
     for p in input.persons {
         assess_person(cfg, speeds, &ctx, p, &mut a);
     }
     a
 }
 
-fn assess_person(cfg: &SafetyConfig, speeds: &SpeedTracker, ctx: &SpContext, p: &PersonInput, a: &mut Assessment) {
+/// Adds one person's conditions to `a`; returns their distance to the reach envelope (infinite
+/// without a joint) and their mean joint confidence.
+fn assess_person(
+    cfg: &SafetyConfig,
+    speeds: &SpeedTracker,
+    ctx: &SpContext,
+    p: &PersonInput,
+    a: &mut Assessment,
+) -> (f64, f64) {
     let extra_c_m = rules::activity_margin_m(cfg, &p.activity);
     let mut reach_m = f64::INFINITY;
     let mut confidence_sum = 0.0;
@@ -175,7 +222,7 @@ fn assess_person(cfg: &SafetyConfig, speeds: &SpeedTracker, ctx: &SpContext, p: 
         }
     }
     if reach_m.is_infinite() {
-        return; // nobody: no joint at all
+        return (reach_m, 0.0); // nobody: no joint at all
     }
     for (rule, state, within_m) in rules::limit_rules(cfg, &p.activity) {
         let cause = Cause::Rule { person_id: p.id, rule, activity: p.activity.class };
@@ -189,4 +236,5 @@ fn assess_person(cfg: &SafetyConfig, speeds: &SpeedTracker, ctx: &SpContext, p: 
     {
         a.low_confidence = Some(Fault::LowPoseConfidence { person_id: p.id, confidence });
     }
+    (reach_m, confidence)
 }

@@ -131,7 +131,9 @@ pub struct StageHealth {
     pub calibration_present: bool,
     /// The supervisor's check that the monotonic clock behaves (no jump seen).
     pub clock_monotonic: bool,
-    /// Measured latency from frame capture to this decision, ms: part of the reaction time T_r.
+    /// Measured latency of the pipeline, ms: part of the reaction time T_r. `hrc-guard run` gives
+    /// the time from the capture of the previous frame set decided on to this decision (an event
+    /// just after one set's capture is first seen in the next: sampling period + processing).
     pub pipeline_latency_ms: f64,
 }
 

@@ -37,7 +37,7 @@ pub mod zones;
 
 pub use config::{ConfigError, SafetyConfig, config_check};
 pub use decision::{Cause, Decision, Hold, State, Transition};
-pub use engine::Engine;
+pub use engine::{Engine, Proximity};
 pub use faults::{Fault, Stage};
 pub use inputs::{
     Activity, ActivityEstimate, CameraHealth, DecisionInput, MAX_CAMERAS, PersonInput, RobotState, StageHealth,

@@ -4,7 +4,8 @@
 //!
 //! How the terms are taken:
 //! - T_r = stop-output latency + robot controller reaction + the measured pipeline latency
-//!   (capture to decision); T_s = the robot's configured stopping time.
+//!   (in `run`: from the capture of the previous frame set to this decision, since an event just
+//!   after one capture is first seen in the next set); T_s = the robot's configured stopping time.
 //! - S_h = v_h * (T_r + T_s). v_h follows ISO 13855 applied to the whole S_p: compute S_p with
 //!   2.0 m/s; if that is at most 0.5 m keep it; otherwise recompute with 1.6 m/s and never go below
 //!   0.5 m. If the joint's tracked speed is higher than the speed so chosen, the tracked speed is used.

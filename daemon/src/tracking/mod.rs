@@ -16,7 +16,7 @@ pub mod tracker;
 
 pub use association::AssociationConfig;
 pub use detections::{CameraPersons, MAX_PERSONS_PER_CAMERA};
-pub use guard::{doubt_fault, urgent_persons};
+pub use guard::{doubt_fault, is_urgent, urgency_band_m, urgent_persons};
 pub use tracker::{Doubt, DoubtKind, FrameReport, PersonSlot, Place, Track, Tracker, TrackerConfig, TrackerError};
 
 /// Most tracks a pool may hold: as many as the safety engine takes persons.
