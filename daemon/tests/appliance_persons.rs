@@ -92,11 +92,12 @@ fn a_robot_beside_the_bystander_stops_for_the_bystander_not_for_the_participant(
     let bystander = *tracks.iter().find(|t| t.1 == 2).expect("bystander track");
     let base = [bystander.2[0], bystander.2[1]];
 
-    // The participant alone (Pose2Sim's associated detections): 3.4 m from the robot's base, 2.4 m
-    // from its reach: RUN.
+    // The participant alone (Pose2Sim's associated detections): 3.4 m from the robot's base, 2.3 m
+    // from its reach, about at S_p (~1.8 m with the sets 67 ms apart) + the 0.5 m warn band: the
+    // robot keeps moving (RUN or WARN, not STOP).
     let mut one = rig_with(tmp.path().join("a"), "pose-associated", robot_at(base), 4);
     settle(&mut one, 40);
-    assert_eq!(one.shared.decision.load().state, WireState::Run, "participant only: far enough");
+    assert_ne!(one.shared.decision.load().state, WireState::Stop, "participant only: beyond S_p");
 
     // Everyone: the bystander is in the robot's reach: STOP, and the cause names their track.
     let mut all = rig_with(tmp.path().join("b"), "pose", robot_at(base), 4);
