@@ -162,6 +162,7 @@ fn run_stage(c: &mut Criterion) {
         let mut out: [CameraPersons; MAX_CAMERAS] = std::array::from_fn(|_| CameraPersons::empty(0));
         let (mut i, mut persons, mut sets_done) = (0usize, 0usize, 0usize);
         let mut walls: Vec<f64> = Vec::with_capacity(4096);
+        let mut detector_walls: Vec<f64> = Vec::with_capacity(1024);
         g.bench_function(name, |b| {
             b.iter(|| {
                 let frame = &f[i % f.len()];
@@ -184,18 +185,25 @@ fn run_stage(c: &mut Criterion) {
                 i += 1;
                 black_box(&out);
                 walls.push(wall_ms);
+                // Every `detect_every_frames` (5) frames camera 0's detector takes its turn (the
+                // others on the frames after it, camera k k frames later).
+                if (i - 1) % 5 == 0 {
+                    detector_walls.push(wall_ms);
+                }
             })
         });
         walls.sort_by(f64::total_cmp);
         let q = |f: f64| walls.get(((walls.len() as f64 * f) as usize).min(walls.len().saturating_sub(1))).copied();
         let over = walls.iter().filter(|&&w| w > BUDGET_MS).count();
+        let over_det = detector_walls.iter().filter(|&&w| w > BUDGET_MS).count();
         eprintln!(
-            "{name}: {:.2} persons per 4-camera set; `detect` per set median {:.1} ms, p99 {:.1}, max {:.1}; {over} of {} sets over {BUDGET_MS} ms",
+            "{name}: {:.2} persons per 4-camera set; `detect` per set median {:.1} ms, p99 {:.1}, max {:.1}; {over} of {} sets over {BUDGET_MS} ms, of which {over_det} of the {} with camera 0's periodic detector turn",
             persons as f64 / sets_done.max(1) as f64,
             q(0.5).unwrap_or(f64::NAN),
             q(0.99).unwrap_or(f64::NAN),
             walls.last().copied().unwrap_or(f64::NAN),
-            walls.len()
+            walls.len(),
+            detector_walls.len()
         );
     }
     g.finish();

@@ -16,7 +16,7 @@ use calibration::RigSource;
 use hal::video::VideoSource;
 use hrc_guard::fusion::FusionConfig;
 use hrc_guard::io::openpose;
-use hrc_guard::pose2d::multi::NEW_SLOT_FRAMES;
+use hrc_guard::pose2d::multi::{NEW_SLOT_FRAMES, max_wait_frames};
 use hrc_guard::pose2d::{MultiPoseEstimator, Person, Pose2dConfig};
 use hrc_guard::safety::{DecisionInput, Fault, State};
 use hrc_guard::tracking::{CameraPersons, DoubtKind, Tracker, TrackerConfig, doubt_fault};
@@ -171,9 +171,11 @@ fn detect_writes_openpose_files_that_eval_fusion_tracks() {
         let by_count: Vec<u64> =
             doc["frames_by_person_count"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).collect();
         let with_two_or_more: u64 = by_count.iter().skip(2).sum();
-        // cam01 and cam02 see the bystander; cam03 and cam04 see the participant alone.
+        // cam01 and cam02 see the bystander; cam03 and cam04 see the participant alone. At the
+        // default cap of 2 one of the two waits on the detector's periodic turns (frames 5, 10,
+        // 15, 20, 25 of 30).
         if cam == "cam01" || cam == "cam02" {
-            assert!(with_two_or_more >= 28, "{cam}: {by_count:?}");
+            assert!(with_two_or_more >= 23, "{cam}: {by_count:?}");
         } else {
             assert!(by_count[1] >= 28, "{cam}: {by_count:?}");
         }
@@ -181,7 +183,7 @@ fn detect_writes_openpose_files_that_eval_fusion_tracks() {
     let cam01 = openpose::read_camera(&out_dir.join("cam01_json"), None).unwrap();
     assert_eq!(cam01.skeleton, openpose::OpenPoseSkeleton::Body25B);
     assert_eq!(cam01.frames.len(), 30);
-    assert!(cam01.frames.iter().all(|f| f.people.len() >= 2));
+    assert!(cam01.frames.iter().filter(|f| f.people.len() >= 2).count() >= 23);
 
     let out = hrc(&[
         "eval",
@@ -301,16 +303,18 @@ fn uncapped(frames: &[hal::frame::Frame]) -> Vec<Uncapped> {
 fn a_cap_reports_everyone_in_turn_without_dropping_or_duplicating_anyone() {
     let frames = three_people(SCHEDULE_FRAMES);
     let reference = uncapped(&frames);
-    // A cap the three people never reach changes nothing: the same persons, bit for bit.
-    let mut est = capped(4, 3, 1);
+    // A cap the three people never reach, even on the detector's turn (one run fewer), changes
+    // nothing: the same persons, bit for bit.
+    let mut est = capped(4, 4, 0);
     for (i, f) in frames.iter().enumerate() {
-        assert_eq!(est.estimate(f).unwrap(), &reference[i].persons[..], "frame {i}: cap 3 with 3 people");
+        assert_eq!(est.estimate(f).unwrap(), &reference[i].persons[..], "frame {i}: cap 4 with 3 people");
     }
     assert_eq!(est.counters().deferred, 0);
 
     for cap in [1usize, 2] {
-        let every = 3usize.div_ceil(cap); // each person reported at least every `every` frames
+        let every = max_wait_frames(3, cap) + 1; // each person reported at least every `every` frames
         let mut est = capped(4, cap, 0);
+        let mut detector_turns = 0usize;
         let mut last_seen = [0usize; 3];
         let mut first_serials = Vec::new();
         for (i, f) in frames.iter().enumerate() {
@@ -327,7 +331,12 @@ fn a_cap_reports_everyone_in_turn_without_dropping_or_duplicating_anyone() {
                 // Newcomers run on every frame over the cap, so that the tracker can confirm them.
                 assert_eq!((runs, persons.len()), (3, 3), "cap {cap}, frame {i}: newcomers");
             } else {
-                assert!(runs <= cap as u64, "cap {cap}, frame {i}: {runs} runs on tracked persons");
+                // On the detector's periodic turn (every 5th frame, camera 0 here) a cap of 2 leaves
+                // one run fewer: the frame's model runs stay within the cap.
+                let turn = c.detector_runs > c0.detector_runs;
+                detector_turns += turn as usize;
+                let cap_now = if turn && cap >= 2 { cap - 1 } else { cap } as u64;
+                assert!(runs <= cap_now, "cap {cap}, frame {i}: {runs} runs on tracked persons, detector turn {turn}");
                 assert_eq!(runs as usize, persons.len(), "cap {cap}, frame {i}: every run reported");
                 assert_eq!(c.deferred - c0.deferred, 3 - runs, "cap {cap}, frame {i}: the others deferred");
                 // A deferred person found by the detector is known (no landmark run, or merged):
@@ -355,7 +364,9 @@ fn a_cap_reports_everyone_in_turn_without_dropping_or_duplicating_anyone() {
             }
         }
         let capped_frames = SCHEDULE_FRAMES - NEW_SLOT_FRAMES as usize;
-        assert_eq!(est.counters().deferred, (capped_frames * (3 - cap)) as u64, "cap {cap}");
+        let fewer = if cap >= 2 { detector_turns } else { 0 };
+        assert!(detector_turns >= 3, "cap {cap}: {detector_turns} detector turns");
+        assert_eq!(est.counters().deferred, (capped_frames * (3 - cap) + fewer) as u64, "cap {cap}");
     }
 }
 
@@ -365,17 +376,27 @@ fn cameras_stagger_whom_they_defer_so_everyone_has_views_on_every_set() {
     let reference = uncapped(&frames);
     // Four cameras showing the same frames, cap 2 of 3: each camera defers one person per frame.
     let mut cams: Vec<MultiPoseEstimator> = (0..4).map(|c| capped(4, 2, c)).collect();
+    let mut turns = 0;
     for (i, f) in frames.iter().enumerate() {
         let mut views = [0usize; 3];
+        let mut detector_runs = 0;
         for est in cams.iter_mut() {
+            let d0 = est.counters().detector_runs;
             let persons = est.estimate(f).unwrap().to_vec();
+            detector_runs += est.counters().detector_runs - d0;
             for k in identify(&persons, &reference[i].persons, i) {
                 views[k] += 1;
             }
         }
-        // Without the stagger every camera would defer the same person: 0 views of them.
-        assert!(views.iter().all(|&v| v >= 2), "frame {i}: views per person {views:?}");
+        // Without the stagger every camera would defer the same person: 0 views of them. On the
+        // detector's periodic turn (all four cameras, nobody lost here) each runs one person
+        // fewer, 4 runs for 3 people: everyone still has a view.
+        let turn = i > 0 && detector_runs > 0;
+        turns += turn as usize;
+        let least = if turn { 1 } else { 2 };
+        assert!(views.iter().all(|&v| v >= least), "frame {i}: views per person {views:?}, detector turn {turn}");
     }
+    assert!(turns >= 3, "{turns} detector turns");
 }
 
 #[test]

@@ -24,8 +24,10 @@
 //! On the first frame (and after [`MultiPoseEstimator::reset`]) it runs on every square. When
 //! nobody is tracked or a tracked person was lost on this frame, it runs on the whole frame and one
 //! tile in turn; otherwise every `detect_every_frames` frames on one square in turn (the whole
-//! frame every other time), so that no frame costs more than its landmark runs plus two detector
-//! runs. A detection centred on a tracked person's ROI (reported or deferred) is that person. New
+//! frame every other time; on that frame a cap of 2 or more leaves one landmark run fewer, since
+//! the detector costs about one: with 3 people at cap 2 the frame sets of that turn were all over
+//! the stage's 80 ms budget in `run_stage_4cams`, 40 of 40, the others 2-19 of 156), so that no
+//! frame costs more than its landmark runs plus two detector runs. A detection centred on a tracked person's ROI (reported or deferred) is that person. New
 //! persons get landmark runs while fewer than `max_persons` are tracked; detections beyond that
 //! are counted as dropped and stay counted until their square is looked at again, which the
 //! tracker turns into an `Overflow` doubt (someone is in view whom nobody looks at: STOP).
@@ -267,7 +269,15 @@ impl MultiPoseEstimator {
             // A newcomer runs on every frame until the tracker can have confirmed it.
             (last_run[i], urgent[i]) = (s.last_run, s.urgent || frame_no - s.found < NEW_SLOT_FRAMES);
         }
-        select_runs(&last_run[..n], &urgent[..n], self.max_landmark_runs, self.camera_offset, &mut run[..n]);
+        // The detector's periodic turn costs about one landmark run (13.4 vs 12.1 ms of CPU here):
+        // on its frame a cap of 2 or more leaves one run fewer, so that a frame costs at most the
+        // cap's model runs whichever turn it is.
+        let periodic = self.swept && self.detect_every_frames > 0 && frame_no % self.detect_every_frames as u64 == 0;
+        let cap = match self.max_landmark_runs {
+            c if periodic && c >= 2 => c - 1,
+            c => c,
+        };
+        select_runs(&last_run[..n], &urgent[..n], cap, self.camera_offset, &mut run[..n]);
         self.deferred = run[..n].iter().filter(|&&r| !r).count();
         for i in 0..n {
             let slot = self.slots[i];
@@ -320,7 +330,7 @@ impl MultiPoseEstimator {
                 self.lost_rotation += 1;
                 self.run_square(frame, t)?;
             }
-        } else if self.detect_every_frames > 0 && self.counters.frames % self.detect_every_frames as u64 == 0 {
+        } else if periodic {
             // The whole frame every other time, one tile in turn in between.
             let p = self.periodic_rotation;
             self.periodic_rotation += 1;
@@ -600,11 +610,16 @@ pub fn select_runs(last_run: &[u64], urgent: &[bool], cap: usize, camera_offset:
 }
 
 /// The most frames in a row a tracked, non-urgent person can go without a landmark run under
-/// [`select_runs`] with at most `n` slots and `cap` (0 = no cap): `n - cap` when the cap binds
-/// (the worst case is `cap - 1` urgent slots, leaving one run a frame for the `n - cap + 1` others),
-/// else 0.
+/// [`select_runs`] with at most `n` slots and `max_landmark_runs = cap` (0 = no cap), on frames
+/// whose cap is `cap` or, on the detector's periodic turn, `cap - 1` (for a cap of 2 or more):
+/// `n - c` for the smallest such cap `c` when it binds (the worst case is `c - 1` urgent slots,
+/// leaving one run a frame for the `n - c + 1` others), else 0.
 pub fn max_wait_frames(n: usize, cap: usize) -> usize {
-    if cap == 0 { 0 } else { n.saturating_sub(cap) }
+    match cap {
+        0 => 0,
+        1 => n.saturating_sub(1),
+        c => n.saturating_sub(c - 1),
+    }
 }
 
 /// Checks `max_persons`, `detector_tile_px` and `max_landmark_runs` (called by
@@ -734,10 +749,12 @@ mod tests {
                     }
                     let last: Vec<u64> = slots.iter().map(|s| s.0).collect();
                     let urgent: Vec<bool> = slots.iter().map(|s| s.1).collect();
-                    let run = picked(&last, &urgent, cap, offset);
+                    // Every fifth frame is the detector's turn: a cap of 2 or more leaves one fewer.
+                    let cap_now = if frame % 5 == 0 && cap >= 2 { cap - 1 } else { cap };
+                    let run = picked(&last, &urgent, cap_now, offset);
                     let u = urgent.iter().filter(|&&x| x).count();
-                    if slots.len() > cap {
-                        let most = cap.max(u + 1).min(slots.len());
+                    if slots.len() > cap_now {
+                        let most = cap_now.max(u + 1).min(slots.len());
                         assert!(run.len() <= most, "frame {frame}: {} runs, {u} urgent, cap {cap}", run.len());
                     }
                     let n = slots.len();

@@ -115,8 +115,10 @@ pub struct Pose2dConfig {
     /// first [`super::multi::NEW_SLOT_FRAMES`] frames (so that the tracker can confirm it) run on
     /// every frame and count against the cap, the others share what it leaves, at least one run a
     /// frame: a frame costs at most `max(cap, urgent + 1)` runs and a non-urgent person waits at
-    /// most `n - cap` frames ([`super::multi::max_wait_frames`]). Default 2: the landmark model is
-    /// most of the stage's cost (one run per person and frame); on the 2-core x86_64 measured
+    /// most `n - cap + 1` frames ([`super::multi::max_wait_frames`]: on the detector's periodic
+    /// turn a cap of 2 or more leaves one run fewer, the detector costing about one). Default 2:
+    /// the landmark model is most of the stage's cost (one run per person and frame, 12-14 ms of
+    /// CPU; the detector 13.4 ms); on the 2-core x86_64 measured
     /// here (idle), 4 cameras with 2 persons each take 70.8 ms per frame set, 3 each 97.5 ms, over
     /// the shipped 80 ms `supervisor.pose2d_budget_ms` (an overrun is a STOP), and 3 each at cap 2
     /// 67.9 ms (each person is still seen by most cameras on each set: the cameras stagger whom
