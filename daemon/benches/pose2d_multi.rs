@@ -17,7 +17,10 @@
 //! frame set, the same frames in all four cameras, with 1, 2 and 3 people in each, without the cap
 //! (`_nocap`) and with `max_landmark_runs` = 1 or 2 (`_cap1`, `_cap2`; the cameras stagger whom
 //! they defer, as in `run`); `_urgentN`: after each set, the first N persons of each camera's list
-//! are marked urgent, as the pipeline marks those within reach of a WARN or STOP.
+//! are marked urgent, as the pipeline marks those within reach of a WARN or STOP. Each case also
+//! prints the `detect` call's own time per set (what the pipeline checks against
+//! `supervisor.pose2d_budget_ms`): median, p99, and how many sets were over the shipped 80 ms, of
+//! which how many were sets of the detector's periodic turn (the budget is checked on every set).
 
 use std::hint::black_box;
 use std::path::PathBuf;
