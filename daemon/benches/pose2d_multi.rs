@@ -148,6 +148,7 @@ fn run_stage(c: &mut Criterion) {
         ("2_persons_each_nocap", &two, 0, 0),
         ("3_persons_each_nocap", &three, 0, 0),
         ("2_persons_each_cap1", &two, 1, 0),
+        ("2_persons_each_cap2", &two, 2, 0),
         ("3_persons_each_cap1", &three, 1, 0),
         ("3_persons_each_cap2", &three, 2, 0),
         ("3_persons_each_cap2_urgent1", &three, 2, 1),
