@@ -27,10 +27,11 @@
 //! frame every other time; on that frame a cap of 2 or more leaves one landmark run fewer, since
 //! the detector costs about one: with 3 people at cap 2 the frame sets of that turn were all over
 //! the stage's 80 ms budget in `run_stage_4cams`, 40 of 40, the others 2-19 of 156), so that no
-//! frame costs more than its landmark runs plus two detector runs. A detection centred on a tracked person's ROI (reported or deferred) is that person. New
-//! persons get landmark runs while fewer than `max_persons` are tracked; detections beyond that
-//! are counted as dropped and stay counted until their square is looked at again, which the
-//! tracker turns into an `Overflow` doubt (someone is in view whom nobody looks at: STOP).
+//! frame costs more than its landmark runs plus two detector runs. A detection centred on a
+//! tracked person's ROI (reported or deferred) is that person. New persons get landmark runs
+//! while fewer than `max_persons` are tracked; detections beyond that are counted as dropped and
+//! stay counted until their square is looked at again, which the tracker turns into an `Overflow`
+//! doubt (someone is in view whom nobody looks at: STOP).
 //!
 //! Every buffer is sized at start-up (slots and output lists hold `max_persons`, the detection list
 //! holds [`DETECTIONS_CAPACITY`], the per-square counts [`MAX_SQUARES`], the schedule's scratch
@@ -630,7 +631,7 @@ pub(super) fn validate(max_persons: usize, detector_tile_px: u32, max_landmark_r
     }
     if max_landmark_runs > MAX_PERSONS_PER_CAMERA {
         return Err(format!(
-            "max_landmark_runs = {max_landmark_runs} (0 = no cap, or 1..={MAX_PERSONS_PER_CAMERA}; at or above max_persons it never binds)"
+            "max_landmark_runs = {max_landmark_runs} (0 = no cap, or 1..={MAX_PERSONS_PER_CAMERA}; above max_persons it never binds)"
         ));
     }
     if detector_tile_px != 0 && detector_tile_px < 128 {
