@@ -29,6 +29,7 @@ use std::time::Duration;
 use criterion::{Criterion, criterion_group, criterion_main};
 use hal::frame::Frame;
 use hal::video::VideoSource;
+use hrc_guard::appliance::config::SupervisorConfig;
 use hrc_guard::appliance::frameset::{FrameSet, Member};
 use hrc_guard::appliance::shared::Shared;
 use hrc_guard::appliance::stage::{BlazePose, Pose2dStage};
@@ -37,8 +38,6 @@ use hrc_guard::safety::MAX_CAMERAS;
 use hrc_guard::tracking::CameraPersons;
 
 const FRAMES: usize = 40;
-/// The shipped `supervisor.pose2d_budget_ms`: a set over it is an overrun, a STOP.
-const BUDGET_MS: f64 = 80.0;
 
 fn frames(cam: &str) -> Vec<Frame> {
     let path =
@@ -154,6 +153,8 @@ fn run_stage(c: &mut Criterion) {
         ("3_persons_each_cap2_urgent1", &three, 2, 1),
         ("3_persons_each_cap2_urgent2", &three, 2, 2),
     ];
+    // The shipped `supervisor.pose2d_budget_ms`: a set over it is an overrun, a STOP.
+    let budget_ms = SupervisorConfig::default().pose2d_budget_ms;
     let mut g = c.benchmark_group("run_stage_4cams");
     g.sample_size(10).measurement_time(Duration::from_secs(10)).warm_up_time(Duration::from_secs(2));
     for (name, f, cap, urgent) in sets {
@@ -189,19 +190,18 @@ fn run_stage(c: &mut Criterion) {
                 i += 1;
                 black_box(&out);
                 walls.push(wall_ms);
-                // Every `detect_every_frames` (5) frames camera 0's detector takes its turn (the
-                // others on the frames after it, camera k k frames later).
-                if (i - 1) % 5 == 0 {
+                // Every `detect_every_frames` frames the detectors take their turn.
+                if (i - 1) % cfg.detect_every_frames as usize == 0 {
                     detector_walls.push(wall_ms);
                 }
             })
         });
         walls.sort_by(f64::total_cmp);
         let q = |f: f64| walls.get(((walls.len() as f64 * f) as usize).min(walls.len().saturating_sub(1))).copied();
-        let over = walls.iter().filter(|&&w| w > BUDGET_MS).count();
-        let over_det = detector_walls.iter().filter(|&&w| w > BUDGET_MS).count();
+        let over = walls.iter().filter(|&&w| w > budget_ms).count();
+        let over_det = detector_walls.iter().filter(|&&w| w > budget_ms).count();
         eprintln!(
-            "{name}: {:.2} persons per 4-camera set; `detect` per set median {:.1} ms, p99 {:.1}, max {:.1}; {over} of {} sets over {BUDGET_MS} ms, of which {over_det} of the {} with camera 0's periodic detector turn",
+            "{name}: {:.2} persons per 4-camera set; `detect` per set median {:.1} ms, p99 {:.1}, max {:.1}; {over} of {} sets over {budget_ms} ms, of which {over_det} of the {} with the detector's periodic turn",
             persons as f64 / sets_done.max(1) as f64,
             q(0.5).unwrap_or(f64::NAN),
             q(0.99).unwrap_or(f64::NAN),

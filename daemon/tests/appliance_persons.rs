@@ -72,7 +72,8 @@ fn the_participant_and_the_bystander_are_both_tracked_and_the_robot_runs_when_bo
     // The pipeline's part of T_r runs from the previous set's capture (the sets come a frame
     // period apart here): an event just after one capture is first seen in the next set.
     let s_p = r.run.decision().unwrap().s_p;
-    let pipeline_ms = s_p.t_r_s * 1e3 - 20.0 - 100.0; // the guest config's output latency, robot reaction
+    let cfg = guest_safety();
+    let pipeline_ms = s_p.t_r_s * 1e3 - cfg.separation.output_latency_ms - cfg.robot.reaction_ms;
     let period_ms = 1e3 / f64::from(appliance_common::FPS);
     assert!(pipeline_ms >= period_ms - 1.0, "pipeline latency {pipeline_ms:.1} ms, sets {period_ms:.1} ms apart");
     assert!(pipeline_ms < 10.0 * period_ms, "pipeline latency {pipeline_ms:.1} ms");

@@ -16,7 +16,7 @@ use calibration::RigSource;
 use hal::video::VideoSource;
 use hrc_guard::fusion::FusionConfig;
 use hrc_guard::io::openpose;
-use hrc_guard::pose2d::multi::{NEW_SLOT_FRAMES, max_wait_frames};
+use hrc_guard::pose2d::multi::{NEW_SLOT_FRAMES, frame_cap, max_wait_frames};
 use hrc_guard::pose2d::{MultiPoseEstimator, Person, Pose2dConfig};
 use hrc_guard::safety::{DecisionInput, Fault, State};
 use hrc_guard::tracking::{CameraPersons, DoubtKind, Tracker, TrackerConfig, doubt_fault};
@@ -335,7 +335,7 @@ fn a_cap_reports_everyone_in_turn_without_dropping_or_duplicating_anyone() {
                 // one run fewer: the frame's model runs stay within the cap.
                 let turn = c.detector_runs > c0.detector_runs;
                 detector_turns += turn as usize;
-                let cap_now = if turn && cap >= 2 { cap - 1 } else { cap } as u64;
+                let cap_now = frame_cap(cap, turn) as u64;
                 assert!(runs <= cap_now, "cap {cap}, frame {i}: {runs} runs on tracked persons, detector turn {turn}");
                 assert_eq!(runs as usize, persons.len(), "cap {cap}, frame {i}: every run reported");
                 assert_eq!(c.deferred - c0.deferred, 3 - runs, "cap {cap}, frame {i}: the others deferred");
@@ -364,7 +364,7 @@ fn a_cap_reports_everyone_in_turn_without_dropping_or_duplicating_anyone() {
             }
         }
         let capped_frames = SCHEDULE_FRAMES - NEW_SLOT_FRAMES as usize;
-        let fewer = if cap >= 2 { detector_turns } else { 0 };
+        let fewer = detector_turns * (cap - frame_cap(cap, true));
         assert!(detector_turns >= 3, "cap {cap}: {detector_turns} detector turns");
         assert_eq!(est.counters().deferred, (capped_frames * (3 - cap) + fewer) as u64, "cap {cap}");
     }

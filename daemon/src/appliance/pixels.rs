@@ -163,6 +163,10 @@ mod tests {
         cfg!(target_arch = "x86_64") != host_x86
     }
 
+    /// On a kernel that offers transparent huge pages the ring's memory must be on them: this is
+    /// what keeps the teardown after a SIGKILL short. Up to one huge page at each end may stay
+    /// small (alignment), and under memory fragmentation the kernel may fall back, so the test
+    /// asks for most of it, not all.
     #[test]
     fn the_ring_is_on_huge_pages_where_the_kernel_has_them() {
         let a = PixelArena::new(16, &[640 * 480 * 3; 4]).unwrap();

@@ -270,14 +270,8 @@ impl MultiPoseEstimator {
             // A newcomer runs on every frame until the tracker can have confirmed it.
             (last_run[i], urgent[i]) = (s.last_run, s.urgent || frame_no - s.found < NEW_SLOT_FRAMES);
         }
-        // The detector's periodic turn costs about one landmark run (13.4 vs 12.1 ms of CPU here):
-        // on its frame a cap of 2 or more leaves one run fewer, so that a frame costs at most the
-        // cap's model runs whichever turn it is.
         let periodic = self.swept && self.detect_every_frames > 0 && frame_no % self.detect_every_frames as u64 == 0;
-        let cap = match self.max_landmark_runs {
-            c if periodic && c >= 2 => c - 1,
-            c => c,
-        };
+        let cap = frame_cap(self.max_landmark_runs, periodic);
         select_runs(&last_run[..n], &urgent[..n], cap, self.camera_offset, &mut run[..n]);
         self.deferred = run[..n].iter().filter(|&&r| !r).count();
         for i in 0..n {
@@ -610,17 +604,20 @@ pub fn select_runs(last_run: &[u64], urgent: &[bool], cap: usize, camera_offset:
     }
 }
 
+/// The cap [`select_runs`] gets on one frame from `max_landmark_runs = cap` (0 = no cap): on the
+/// detector's periodic turn a cap of 2 or more leaves one run fewer, since the detector costs about
+/// one landmark run (13.4 vs 12.1 ms of CPU here), so that a frame costs at most the cap's model
+/// runs whichever turn it is.
+pub fn frame_cap(cap: usize, detector_turn: bool) -> usize {
+    if detector_turn && cap >= 2 { cap - 1 } else { cap }
+}
+
 /// The most frames in a row a tracked, non-urgent person can go without a landmark run under
-/// [`select_runs`] with at most `n` slots and `max_landmark_runs = cap` (0 = no cap), on frames
-/// whose cap is `cap` or, on the detector's periodic turn, `cap - 1` (for a cap of 2 or more):
-/// `n - c` for the smallest such cap `c` when it binds (the worst case is `c - 1` urgent slots,
-/// leaving one run a frame for the `n - c + 1` others), else 0.
+/// [`select_runs`] with at most `n` slots and `max_landmark_runs = cap` (0 = no cap): `n - c` for
+/// the smallest [`frame_cap`] `c` when it binds (the worst case is `c - 1` urgent slots, leaving
+/// one run a frame for the `n - c + 1` others), else 0.
 pub fn max_wait_frames(n: usize, cap: usize) -> usize {
-    match cap {
-        0 => 0,
-        1 => n.saturating_sub(1),
-        c => n.saturating_sub(c - 1),
-    }
+    if cap == 0 { 0 } else { n.saturating_sub(frame_cap(cap, true)) }
 }
 
 /// Checks `max_persons`, `detector_tile_px` and `max_landmark_runs` (called by
@@ -750,8 +747,8 @@ mod tests {
                     }
                     let last: Vec<u64> = slots.iter().map(|s| s.0).collect();
                     let urgent: Vec<bool> = slots.iter().map(|s| s.1).collect();
-                    // Every fifth frame is the detector's turn: a cap of 2 or more leaves one fewer.
-                    let cap_now = if frame % 5 == 0 && cap >= 2 { cap - 1 } else { cap };
+                    // Every fifth frame is the detector's turn.
+                    let cap_now = frame_cap(cap, frame % 5 == 0);
                     let run = picked(&last, &urgent, cap_now, offset);
                     let u = urgent.iter().filter(|&&x| x).count();
                     if slots.len() > cap_now {
