@@ -66,7 +66,7 @@ fn peak_bytes(model: &ModelFile) -> usize {
 
 fn bench(c: &mut Criterion) {
     let x = frames();
-    let shipped = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../data/models/activity-v1.postcard"));
+    let shipped = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../data/models/activity-v2.postcard"));
     for hidden in [16, 32, 64, 128, 500] {
         let m = random_model(InputKind::Fused3D, hidden, 1);
         eprintln!(

@@ -68,8 +68,13 @@ fn heights_ok(clips: &[MotionClip]) {
 fn utkinect_importer_on_the_real_set() {
     let Some(dir) = shared("utkinect") else { return };
     let l = utkinect::read_dir(&dir).unwrap();
-    // The label file lists s09 and s10, whose joints files this copy lacks: skipped, named.
-    assert!(l.skipped.iter().all(|s| s.contains("s09") || s.contains("s10")), "{:?}", l.skipped);
+    // The label file lists s09 and s10, whose joints files this copy lacks: skipped, named; and
+    // s03_e01's push range (2556-3622) holds its throw (3226-3282): skipped as a labelling error.
+    let (bad_range, rest): (Vec<&String>, Vec<&String>) = l.skipped.iter().partition(|s| s.contains("holds all of"));
+    assert!(rest.iter().all(|s| s.contains("s09") || s.contains("s10")), "{:?}", l.skipped);
+    assert_eq!(bad_range.len(), 1, "{bad_range:?}");
+    assert!(bad_range[0].contains("s03_e01:push") && bad_range[0].contains("`throw`"), "{bad_range:?}");
+    assert!(!l.clips.iter().any(|c| c.source.starts_with("utkinect:s03_e01:push")));
     // Its one NaN range parses as unusable (it belongs to an absent sequence here).
     let text = std::fs::read_to_string(dir.join("actionLabel.txt")).unwrap();
     let labels = utkinect::parse_labels(&dir.join("actionLabel.txt"), &text).unwrap();
@@ -182,8 +187,20 @@ fn eval_activity_cli_json_and_bad_model_file() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("bad.postcard") && err.contains("corrupt model file"), "{err}");
     assert!(out.stdout.is_empty());
+    // Training variants with the random split would put a variant of a test window in training.
+    if cfg!(feature = "train") {
+        let out = std::process::Command::new(bin)
+            .args(["train", "--data", "msr:/nonexistent", "--augment", "2", "--split", "random", "--out"])
+            .arg(tmp.path().join("never.postcard"))
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(1));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("--augment needs --split subject"), "{err}");
+        assert!(!tmp.path().join("never.postcard").exists());
+    }
     let Some(msr) = shared("msr-action3d") else { return };
-    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/models/activity-v1.postcard");
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/models/activity-v2.postcard");
     let out = std::process::Command::new(bin)
         .args(["eval", "activity", "--model", model.to_str().unwrap()])
         .arg("--data")

@@ -33,7 +33,7 @@ use crate::skeleton::{NUM_JOINTS, Positions};
 /// Shortest clip used (frames at 30 Hz); shorter ones are skipped.
 pub const MIN_FRAMES: usize = 40;
 /// Bump when the preparation changes, so old caches are not reused.
-const PREP_VERSION: u32 = 1;
+const PREP_VERSION: u32 = 2;
 
 /// A dataset folder as named on the command line: `utkinect:<dir>`, `msr:<dir>`, `bvh:<dir>`.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -278,7 +278,7 @@ pub fn observe(frames: &[Positions], rig: &Rig, seed: u64) -> Vec<f32> {
         let mut f2 = Features2D::new(BOX_FPS);
         for truth in frames {
             let det = sim.detect(&rig.cameras[0], &occlude(&rig.cameras[0], truth, &mut rng));
-            out.extend_from_slice(&f2.push(&det));
+            out.extend_from_slice(&f2.push(&det, &rig.cameras[0]));
         }
         return out;
     }

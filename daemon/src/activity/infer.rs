@@ -248,12 +248,13 @@ impl ActivityClassifier {
         self.push_features(x)
     }
 
-    /// One camera's detections (a [`InputKind::Camera2D`] model); `None` for a 3D model.
-    pub fn push_2d(&mut self, pose: &Pose2D) -> Option<[f32; NUM_CLASSES]> {
+    /// One camera's detections (a [`InputKind::Camera2D`] model) with that camera's calibration;
+    /// `None` for a 3D model.
+    pub fn push_2d(&mut self, pose: &Pose2D, cam: &calibration::Camera) -> Option<[f32; NUM_CLASSES]> {
         if self.kind != InputKind::Camera2D {
             return None;
         }
-        let x = self.f2.push(pose);
+        let x = self.f2.push(pose, cam);
         self.push_features(x)
     }
 
@@ -331,7 +332,7 @@ mod tests {
         let answers = (0..20).filter(|i| c.push(&pose(WINDOW + 1 + i)).is_some()).count();
         assert_eq!(answers, 4);
         // A 2D push to a 3D model changes nothing.
-        assert!(c.push_2d(&[None; NUM_JOINTS]).is_none());
+        assert!(c.push_2d(&[None; NUM_JOINTS], &crate::sim::lab::rig().cameras[0]).is_none());
         c.reset();
         assert_eq!(c.estimate(), ActivityEstimate::UNKNOWN);
     }

@@ -4,11 +4,12 @@
 //! labelled motion placed in a virtual copy of the paper's lab ([`dataset`]); the daemon runs it
 //! with int8 weights in fixed buffers ([`infer`]).
 //!
-//! Files: [`labels`] maps the datasets' labels onto the classes; [`synth`] builds the classes no
+//! Files: [`augment`] makes training-only variants of real clips; [`labels`] maps the datasets' labels onto the classes; [`synth`] builds the classes no
 //! recording covers from real poses and motion; [`features`] turns a pose into the network's input
 //! (one code path for training and the daemon); [`model`] is the versioned model file; [`metrics`]
 //! scores a model (`hrc-guard eval activity`).
 
+pub mod augment;
 pub mod dataset;
 pub mod features;
 pub mod infer;

@@ -13,8 +13,9 @@ use super::features::NUM_FEATURES;
 use super::{CLASSES, NUM_CLASSES};
 
 const MAGIC: &[u8; 8] = b"HRCACTv\0";
-/// The format version this build writes and reads.
-pub const FORMAT_VERSION: u32 = 1;
+/// The format version this build writes and reads (2: the one-camera features are lifted onto
+/// the person's upright plane, see `features`; a version-1 file is refused, retrain).
+pub const FORMAT_VERSION: u32 = 2;
 /// Width of the two dense layers (the paper's 100).
 pub const DENSE: usize = 100;
 
@@ -374,6 +375,9 @@ mod tests {
         let mut v = good.clone();
         v[8] = 9;
         assert!(err(&v).contains("version 9"), "{}", err(&v));
+        // A version-1 file (pixel-offset 2D features) is refused with the way out, not misread.
+        v[8] = 1;
+        assert!(err(&v).contains("version 1") && err(&v).contains("retrain"), "{}", err(&v));
         assert!(err(&good[..good.len() - 5]).contains("truncated"));
         let mut v = good.clone();
         let last = v.len() - 1;

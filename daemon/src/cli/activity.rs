@@ -64,6 +64,11 @@ pub struct TrainArgs {
     /// The split.
     #[arg(long, value_enum, default_value_t = SplitKind::Subject)]
     pub split: SplitKind,
+    /// Variants (mirrored, faster or slower, larger or smaller: `activity::augment`) of each
+    /// training subject's clip added to the training windows; never validated or tested on.
+    /// Needs `--split subject` (with the random split a variant would leak into the test).
+    #[arg(long, default_value_t = 0)]
+    pub augment: usize,
     /// Seed of everything.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -177,11 +182,18 @@ pub fn run_train(a: TrainArgs) -> Result<()> {
     if !(1..=4096).contains(&a.hidden) || a.epochs == 0 || a.batch == 0 || a.placements == 0 {
         bail!("--hidden must be 1-4096 and --epochs, --batch, --placements at least 1");
     }
+    if a.augment > 0 && a.split != SplitKind::Subject {
+        bail!("--augment needs --split subject: with the random split a variant of a test window would be trained on");
+    }
     let t0 = Instant::now();
-    let (_, seqs, report) =
+    let (clips, mut seqs, report) =
         load_and_prepare(&a.data, &a.cameras, a.placements, a.seed, a.threads, cache(&a.cache), true)?;
-    let prep_s = t0.elapsed().as_secs_f64();
     let mut split = split_of(a.split, &seqs, a.seed);
+    if a.augment > 0 {
+        let added = add_variants(&a, &clips, &mut seqs, &mut split)?;
+        tracing::info!(sequences = added, "training variants added");
+    }
+    let prep_s = t0.elapsed().as_secs_f64();
     let stride = a.train_stride.max(1);
     split.train = split.train.iter().copied().enumerate().filter(|(i, _)| i % stride == 0).map(|(_, w)| w).collect();
     if split.train.is_empty() || split.test.is_empty() {
@@ -271,6 +283,55 @@ pub fn run_train(a: TrainArgs) -> Result<()> {
     Ok(())
 }
 
+/// Adds `a.augment` variants of every clip of a training subject (not validation, not test), seen
+/// like the originals (placements, camera counts), to `seqs` and their windows to `split.train`.
+/// Returns how many sequences were added.
+#[cfg(feature = "train")]
+fn add_variants(
+    a: &TrainArgs,
+    clips: &[LabelledClip],
+    seqs: &mut Vec<Sequence>,
+    split: &mut dataset::Split,
+) -> Result<usize> {
+    let held_out: std::collections::BTreeSet<&str> =
+        split.val.iter().chain(&split.test).map(|(i, _)| seqs[*i].subject.as_str()).collect();
+    let variants = crate::activity::augment::training_variants(clips, &held_out, a.augment, a.seed);
+    let first = seqs.len();
+    for &c in &a.cameras {
+        let bar = progress(0, &format!("training variants ({c} camera{})", if c == 1 { "" } else { "s" }));
+        let cfg = PrepConfig { cameras: c, placements: a.placements, seed: a.seed ^ 0xA06 };
+        seqs.extend(dataset::prepare_cached(&a.data, &variants, cfg, a.threads, cache(&a.cache), &bar)?);
+        bar.finish_and_clear();
+    }
+    for (i, s) in seqs.iter().enumerate().skip(first) {
+        split.train.extend(s.window_starts().map(|w| (i, w)));
+    }
+    Ok(seqs.len() - first)
+}
+
+/// The wrongly classified windows per clip (placements and camera subsets together): where a
+/// model fails, by recording, most windows first.
+fn errors_by_clip(seqs: &[Sequence], windows: &[(usize, usize)], scored: &[Scored]) -> serde_json::Value {
+    let mut by: std::collections::BTreeMap<&str, (usize, usize, std::collections::BTreeMap<&str, usize>)> =
+        std::collections::BTreeMap::new();
+    for ((i, _), s) in windows.iter().zip(scored) {
+        let e = by.entry(seqs[*i].source.as_str()).or_default();
+        e.0 += 1;
+        if s.predicted() != s.truth {
+            e.1 += 1;
+            *e.2.entry(CLASSES[s.predicted()].name()).or_default() += 1;
+        }
+    }
+    let mut rows: Vec<_> = by.into_iter().filter(|(_, e)| e.1 > 0).collect();
+    rows.sort_by(|a, b| b.1.1.cmp(&a.1.1).then(a.0.cmp(b.0)));
+    rows.into_iter()
+        .map(|(src, (n, wrong, as_))| {
+            let truth = seqs.iter().find(|s| s.source == src).map_or("", |s| CLASSES[s.class as usize].name());
+            json!({"clip": src, "truth": truth, "windows": n, "wrong": wrong, "predicted": as_})
+        })
+        .collect()
+}
+
 /// Runs `eval activity`.
 pub fn run_eval(a: EvalActivityArgs) -> Result<()> {
     let model = ModelFile::load(&a.model)?;
@@ -317,6 +378,7 @@ pub fn run_eval(a: EvalActivityArgs) -> Result<()> {
     doc["us_per_window_int8"] = json!(us_per_window);
     doc["confusion_png"] = json!(png.display().to_string());
     doc["pr_curves_svg"] = json!(svg.display().to_string());
+    doc["errors_by_clip"] = errors_by_clip(&seqs, &windows, &int8);
     if a.json {
         println!("{doc}");
     } else {

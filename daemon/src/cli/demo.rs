@@ -32,7 +32,7 @@ pub const BUNDLED_DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/pos
 pub const BUNDLED_SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/scenarios/pose2sim_balancing.toml");
 
 /// The activity model shipped with the project (`hrc-guard train` output, int8).
-pub const BUNDLED_ACTIVITY_MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/models/activity-v1.postcard");
+pub const BUNDLED_ACTIVITY_MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/models/activity-v2.postcard");
 
 /// Options of `demo`.
 #[derive(Debug, Args)]
@@ -179,7 +179,9 @@ pub fn run(a: DemoArgs) -> Result<()> {
             if i % every == 0 {
                 let out = match model.input {
                     InputKind::Fused3D => classifier.push(p),
-                    InputKind::Camera2D => rec.poses.get(i).and_then(|v| v.first()).and_then(|d| classifier.push_2d(d)),
+                    InputKind::Camera2D => {
+                        rec.poses.get(i).and_then(|v| v.first()).and_then(|d| classifier.push_2d(d, &rig.cameras[0]))
+                    }
                 };
                 classified += usize::from(out.is_some());
             }

@@ -7,7 +7,10 @@
 //! Handling of the data's quirks: a repeated frame id keeps its first line; a gap in the ids is
 //! interpolated up to 0.1 s, longer gaps leave the joints missing; an action whose range is not two
 //! numbers (the set has one `carry: NaN NaN`) is skipped and named in [`UtkLoad::skipped`], as is a
-//! sequence listed in `actionLabel.txt` whose joints file is absent.
+//! sequence listed in `actionLabel.txt` whose joints file is absent. So is an action whose range
+//! holds another action's whole range: the label file has one (`s03_e01 push: 2556 3622`, 35 s of
+//! pushing around a `throw: 3226 3282`, most likely a typo for 3556), and training or scoring
+//! on it would teach and test "push" on carrying, throwing and standing about.
 
 use std::path::Path;
 
@@ -45,11 +48,22 @@ pub fn read_dir(dir: &Path) -> Result<UtkLoad, DataError> {
         }
         let (ids, frames) = parse_joints(&path, &read_text(&path)?)?;
         let subject = seq.split('_').next().unwrap_or(&seq).to_owned();
-        for (label, range) in actions {
-            let Some((start, end)) = range else {
+        for (label, range) in &actions {
+            let label = label.clone();
+            let Some((start, end)) = *range else {
                 out.skipped.push(format!("utkinect:{seq}:{label}: frame range is not two numbers"));
                 continue;
             };
+            if let Some((other, (a, b))) = actions
+                .iter()
+                .filter(|(l, _)| *l != label)
+                .find_map(|(l, r)| r.filter(|(a, b)| start <= *a && *b <= end).map(|r| (l, r)))
+            {
+                out.skipped.push(format!(
+                    "utkinect:{seq}:{label}: range {start}..={end} holds all of `{other}` ({a}..={b}): a labelling error"
+                ));
+                continue;
+            }
             let (t, f): (Vec<f64>, Vec<Positions>) = ids
                 .iter()
                 .zip(&frames)
@@ -187,5 +201,18 @@ mod tests {
         assert_eq!(frames[0][0].unwrap()[2], 1.0);
         let e = parse_joints(Path::new("x"), "1 2 3\n").unwrap_err().to_string();
         assert!(e.contains("line 1") && e.contains("columns"), "{e}");
+    }
+
+    #[test]
+    fn a_range_holding_another_action_is_skipped_by_name() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("actionLabel.txt"), "s03_e01\nthrow: 20 30\npush: 10 60\npull: 61 80\n")
+            .unwrap();
+        let rows: String = (0..90u64).map(|id| format!("{id} {}\n", vec!["0.5"; 60].join(" "))).collect();
+        std::fs::write(dir.path().join("joints_s03_e01.txt"), rows).unwrap();
+        let l = read_dir(dir.path()).unwrap();
+        let names: Vec<&str> = l.clips.iter().map(|c| c.label.as_str()).collect();
+        assert_eq!(names, ["throw", "pull"]);
+        assert!(l.skipped.iter().any(|s| s.contains("s03_e01:push") && s.contains("`throw`")), "{:?}", l.skipped);
     }
 }
