@@ -9,7 +9,7 @@ use std::collections::BTreeSet;
 use super::dataset::{LabelledClip, pad};
 use crate::io::motion::{MotionClip, resample};
 use crate::rng::Rng;
-use crate::skeleton::{NUM_JOINTS, Positions};
+use crate::skeleton::Positions;
 
 /// Left/right joint pairs (DESIGN.md's order: nose, then shoulders, elbows, wrists, hips, knees,
 /// ankles, feet, left first).
@@ -67,7 +67,6 @@ pub fn apply(clip: &MotionClip, v: Variant, k: usize) -> MotionClip {
         let times: Vec<f64> = (0..frames.len()).map(|i| i as f64 / (clip.fps * v.speed)).collect();
         frames = resample(&times, &frames, clip.fps, 1.5 / (clip.fps * v.speed));
     }
-    debug_assert!(frames.iter().all(|f| f.len() == NUM_JOINTS));
     MotionClip {
         source: format!("{}#aug{k}", clip.source),
         subject: clip.subject.clone(),

@@ -186,8 +186,6 @@ impl Features2D {
         let r = fx.hypot(fy).max(1e-6);
         let (nx, ny) = (fx / r, fy / r);
         let (lx, ly) = (-ny, nx);
-        let mut pelvis_z = None;
-        let mut zs = [None; NUM_JOINTS];
         for i in 0..NUM_JOINTS {
             let Some((o, d)) = rays[i] else { continue };
             let den = d[0] * nx + d[1] * ny;
@@ -197,13 +195,11 @@ impl Features2D {
             let t = ((g[0] - o[0]) * nx + (g[1] - o[1]) * ny) / den;
             let p = [o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]];
             let lateral = ((p[0] - g[0]) * lx + (p[1] - g[1]) * ly).clamp(-3.0, 3.0);
-            zs[i] = Some(p[2].clamp(-1.0, 4.0));
             self.last_rel[i] = [lateral, p[2].clamp(-1.0, 4.0)];
             out[48 + i] = 1.0;
         }
-        if let (Some(a), Some(b)) = (zs[LHIP], zs[RHIP]) {
-            pelvis_z = Some(0.5 * (a + b));
-        }
+        let seen = |i: usize| out[48 + i] == 1.0;
+        let pelvis_z = (seen(LHIP) && seen(RHIP)).then(|| 0.5 * (self.last_rel[LHIP][1] + self.last_rel[RHIP][1]));
         for i in 0..NUM_JOINTS {
             out[2 * i] = self.last_rel[i][0] as f32;
             out[2 * i + 1] = self.last_rel[i][1] as f32;

@@ -135,14 +135,36 @@ fn load_and_prepare(
         too_short = report.too_short.len(),
         "clips loaded"
     );
+    let seqs = prepare_per_count(
+        data,
+        &clips,
+        cameras,
+        PrepConfig { cameras: 0, placements, seed },
+        threads,
+        cache_dir,
+        "placing, simulating and fusing",
+    )?;
+    Ok((clips, seqs, report))
+}
+
+/// `clips` prepared as `like` says for every camera count, behind a progress bar saying `what`.
+fn prepare_per_count(
+    data: &[Source],
+    clips: &[LabelledClip],
+    cameras: &[usize],
+    like: PrepConfig,
+    threads: usize,
+    cache_dir: Option<&std::path::Path>,
+    what: &str,
+) -> Result<Vec<Sequence>> {
     let mut seqs = Vec::new();
     for &c in cameras {
-        let bar = progress(0, &format!("placing, simulating and fusing ({c} camera{})", if c == 1 { "" } else { "s" }));
-        let cfg = PrepConfig { cameras: c, placements, seed };
-        seqs.extend(dataset::prepare_cached(data, &clips, cfg, threads, cache_dir, &bar)?);
+        let bar = progress(0, &format!("{what} ({c} camera{})", if c == 1 { "" } else { "s" }));
+        let cfg = PrepConfig { cameras: c, ..like };
+        seqs.extend(dataset::prepare_cached(data, clips, cfg, threads, cache_dir, &bar)?);
         bar.finish_and_clear();
     }
-    Ok((clips, seqs, report))
+    Ok(seqs)
 }
 
 fn rows(seq: &Sequence, start: usize) -> impl Iterator<Item = &FeatureVec> {
@@ -297,12 +319,9 @@ fn add_variants(
         split.val.iter().chain(&split.test).map(|(i, _)| seqs[*i].subject.as_str()).collect();
     let variants = crate::activity::augment::training_variants(clips, &held_out, a.augment, a.seed);
     let first = seqs.len();
-    for &c in &a.cameras {
-        let bar = progress(0, &format!("training variants ({c} camera{})", if c == 1 { "" } else { "s" }));
-        let cfg = PrepConfig { cameras: c, placements: a.placements, seed: a.seed ^ 0xA06 };
-        seqs.extend(dataset::prepare_cached(&a.data, &variants, cfg, a.threads, cache(&a.cache), &bar)?);
-        bar.finish_and_clear();
-    }
+    let like = PrepConfig { cameras: 0, placements: a.placements, seed: a.seed ^ 0xA06 };
+    let cache_dir = cache(&a.cache);
+    seqs.extend(prepare_per_count(&a.data, &variants, &a.cameras, like, a.threads, cache_dir, "training variants")?);
     for (i, s) in seqs.iter().enumerate().skip(first) {
         split.train.extend(s.window_starts().map(|w| (i, w)));
     }
@@ -312,22 +331,28 @@ fn add_variants(
 /// The wrongly classified windows per clip (placements and camera subsets together): where a
 /// model fails, by recording, most windows first.
 fn errors_by_clip(seqs: &[Sequence], windows: &[(usize, usize)], scored: &[Scored]) -> serde_json::Value {
-    let mut by: std::collections::BTreeMap<&str, (usize, usize, std::collections::BTreeMap<&str, usize>)> =
-        std::collections::BTreeMap::new();
+    #[derive(Default)]
+    struct Row<'a> {
+        truth: usize,
+        windows: usize,
+        wrong: usize,
+        predicted: std::collections::BTreeMap<&'a str, usize>,
+    }
+    let mut by: std::collections::BTreeMap<&str, Row> = std::collections::BTreeMap::new();
     for ((i, _), s) in windows.iter().zip(scored) {
         let e = by.entry(seqs[*i].source.as_str()).or_default();
-        e.0 += 1;
+        e.truth = s.truth;
+        e.windows += 1;
         if s.predicted() != s.truth {
-            e.1 += 1;
-            *e.2.entry(CLASSES[s.predicted()].name()).or_default() += 1;
+            e.wrong += 1;
+            *e.predicted.entry(CLASSES[s.predicted()].name()).or_default() += 1;
         }
     }
-    let mut rows: Vec<_> = by.into_iter().filter(|(_, e)| e.1 > 0).collect();
-    rows.sort_by(|a, b| b.1.1.cmp(&a.1.1).then(a.0.cmp(b.0)));
+    let mut rows: Vec<_> = by.into_iter().filter(|(_, e)| e.wrong > 0).collect();
+    rows.sort_by(|a, b| b.1.wrong.cmp(&a.1.wrong).then(a.0.cmp(b.0)));
     rows.into_iter()
-        .map(|(src, (n, wrong, as_))| {
-            let truth = seqs.iter().find(|s| s.source == src).map_or("", |s| CLASSES[s.class as usize].name());
-            json!({"clip": src, "truth": truth, "windows": n, "wrong": wrong, "predicted": as_})
+        .map(|(src, e)| {
+            json!({"clip": src, "truth": CLASSES[e.truth].name(), "windows": e.windows, "wrong": e.wrong, "predicted": e.predicted})
         })
         .collect()
 }

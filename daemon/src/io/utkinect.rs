@@ -49,14 +49,13 @@ pub fn read_dir(dir: &Path) -> Result<UtkLoad, DataError> {
         let (ids, frames) = parse_joints(&path, &read_text(&path)?)?;
         let subject = seq.split('_').next().unwrap_or(&seq).to_owned();
         for (label, range) in &actions {
-            let label = label.clone();
             let Some((start, end)) = *range else {
                 out.skipped.push(format!("utkinect:{seq}:{label}: frame range is not two numbers"));
                 continue;
             };
             if let Some((other, (a, b))) = actions
                 .iter()
-                .filter(|(l, _)| *l != label)
+                .filter(|(l, _)| l != label)
                 .find_map(|(l, r)| r.filter(|(a, b)| start <= *a && *b <= end).map(|r| (l, r)))
             {
                 out.skipped.push(format!(
@@ -79,7 +78,7 @@ pub fn read_dir(dir: &Path) -> Result<UtkLoad, DataError> {
             out.clips.push(MotionClip {
                 source: format!("utkinect:{seq}:{label}@{start}"),
                 subject: format!("utkinect:{subject}"),
-                label,
+                label: label.clone(),
                 fps: BOX_FPS,
                 frames,
             });
