@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use hrc_guard::activity::WINDOW;
 use hrc_guard::activity::dataset::{self, Sequence, Source};
 use hrc_guard::activity::features::NUM_FEATURES;
-use hrc_guard::io::motion::MotionClip;
+use hrc_guard::io::motion::{Floor, MotionClip};
 use hrc_guard::io::{bvh, msr_action3d, utkinect};
 use hrc_guard::skeleton::{NUM_JOINTS, Positions};
 
@@ -87,6 +87,30 @@ fn utkinect_importer_on_the_real_set() {
     heights_ok(&l.clips);
     let share = right_handed_share(&l.clips);
     assert!(share > 0.8, "UTKinect skeletons mirrored? {share}");
+    // Every sequence's floor: the sensor tilted by a few degrees, few joints under the floor.
+    for seq in 1..=8 {
+        for e in 1..=2 {
+            let path = dir.join(format!("joints_s{seq:02}_e{e:02}.txt"));
+            let (_, mut frames) = utkinect::parse_joints(&path, &std::fs::read_to_string(&path).unwrap()).unwrap();
+            let floor = Floor::fit(&frames).unwrap();
+            let joints: usize = frames.iter().map(|f| f.iter().flatten().count()).sum();
+            let dropped = floor.apply(&mut frames);
+            eprintln!(
+                "{}: tilt {:.1} deg, floor {:?}, {dropped} of {joints} joints under it",
+                path.display(),
+                floor.tilt_deg(),
+                floor
+            );
+            assert!(floor.tilt_deg() < 12.0 && dropped * 100 < joints, "{}", path.display());
+        }
+    }
+    // s03_e01's pick-up, whose hidden left foot Kinect put 0.45 m under the floor: grounded on its
+    // standing frames now (a 5th-percentile shift lifted it 0.4 m off the floor).
+    let pick = l.clips.iter().find(|c| c.source.starts_with("utkinect:s03_e01:pickUp")).unwrap();
+    let mut lows: Vec<f64> =
+        pick.frames.iter().filter_map(|f| f[11..15].iter().flatten().map(|p| p[2]).min_by(f64::total_cmp)).collect();
+    lows.sort_by(f64::total_cmp);
+    assert!(lows[lows.len() / 2].abs() < 0.08, "median lowest foot {}", lows[lows.len() / 2]);
 }
 
 #[test]

@@ -33,7 +33,7 @@ use crate::skeleton::{NUM_JOINTS, Positions};
 /// Shortest clip used (frames at 30 Hz); shorter ones are skipped.
 pub const MIN_FRAMES: usize = 40;
 /// Bump when the preparation changes, so old caches are not reused.
-const PREP_VERSION: u32 = 2;
+const PREP_VERSION: u32 = 3;
 
 /// A dataset folder as named on the command line: `utkinect:<dir>`, `msr:<dir>`, `bvh:<dir>`.
 #[derive(Debug, Clone, PartialEq, Eq)]

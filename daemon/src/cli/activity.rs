@@ -39,7 +39,7 @@ pub struct TrainArgs {
     /// Camera counts to train on, e.g. `2,3,4` (fused 3D) or `1` (one camera's 2D joints).
     #[arg(long, value_delimiter = ',', default_value = "2,3,4")]
     pub cameras: Vec<usize>,
-    /// LSTM units (the paper's 500; 16 measured best for the box, see the README).
+    /// LSTM units (the paper's 500; the shipped models have 32: see the README's size table).
     #[arg(long, default_value_t = 16)]
     pub hidden: usize,
     /// Epochs at most (the paper's 100).
@@ -69,9 +69,14 @@ pub struct TrainArgs {
     /// Needs `--split subject` (with the random split a variant would leak into the test).
     #[arg(long, default_value_t = 0)]
     pub augment: usize,
-    /// Seed of everything.
+    /// Seed of everything: placements, split, variants and, unless `--train-seed` is given, the
+    /// training.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Seed of the training alone (initial weights, dropout masks, batch order), keeping the data
+    /// and split of `--seed`: how much a model moves with its seed, measured on the same test.
+    #[arg(long)]
+    pub train_seed: Option<u64>,
     /// Threads for the data preparation.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
@@ -228,7 +233,7 @@ pub fn run_train(a: TrainArgs) -> Result<()> {
         batch: a.batch,
         lr: a.lr,
         dropout: 0.5,
-        seed: a.seed,
+        seed: a.train_seed.unwrap_or(a.seed),
     };
     let bar = progress(a.epochs as u64, "training");
     let t1 = Instant::now();

@@ -1,6 +1,7 @@
 //! MSR Action3D skeletons (`aAA_sSS_eEE_skeleton3D.txt`): 20 lines per frame, `x y z confidence`
 //! each, Kinect-like camera space (y up, z depth, metres) recorded at 15 Hz. Converted to the world
-//! frame, grounded and resampled to [`BOX_FPS`]. The action code is the label (`a03` -> `hammer`,
+//! frame, grounded on a floor fitted to its feet ([`super::motion::Floor`]; a foot under it is dropped) and
+//! resampled to [`BOX_FPS`]. The action code is the label (`a03` -> `hammer`,
 //! ...; the full list of the dataset's 20 names is here so that any file maps to a name).
 //!
 //! MSR's joint order differs from the Kinect SDK's: 1 right shoulder ... 20 head (1-based). The
@@ -9,7 +10,7 @@
 
 use std::path::Path;
 
-use super::motion::{BOX_FPS, MotionClip, finite, ground, kinect_to_world, resample};
+use super::motion::{BOX_FPS, Floor, MotionClip, finite, kinect_to_world, resample};
 use super::{DataError, read_text};
 use crate::skeleton::{NUM_JOINTS, Positions};
 
@@ -68,7 +69,9 @@ pub fn read(path: &Path) -> Result<MotionClip, DataError> {
     let frames = parse(path, &read_text(path)?)?;
     let times: Vec<f64> = (0..frames.len()).map(|i| i as f64 / SOURCE_FPS).collect();
     let mut frames = resample(&times, &frames, BOX_FPS, 0.1);
-    ground(&mut frames);
+    if let Some(floor) = Floor::fit(&frames) {
+        floor.apply(&mut frames);
+    }
     Ok(MotionClip {
         source: format!("msr:{}", name.trim_end_matches("_skeleton3D.txt")),
         subject: format!("msr:{}", parts[1]),

@@ -1,7 +1,9 @@
 //! UTKinect-Action3D skeletons: `joints_sNN_eMM.txt` (per line a frame id, then 20 Kinect v1 joints
 //! as x y z metres; ids are sparse and sometimes repeat) and `actionLabel.txt` (per sequence, the
 //! first and last frame id of each action). Kinect v1 camera space is converted to the world frame
-//! ([`super::motion::kinect_to_world`]), grounded, and resampled from the 30 Hz frame ids to
+//! ([`super::motion::kinect_to_world`]), levelled and grounded by the floor fitted to the whole
+//! sequence's feet ([`super::motion::Floor`]: the sensor is tilted, and a hidden foot is often
+//! placed under the floor; such joints are dropped), and resampled from the 30 Hz frame ids to
 //! [`BOX_FPS`].
 //!
 //! Handling of the data's quirks: a repeated frame id keeps its first line; a gap in the ids is
@@ -14,7 +16,7 @@
 
 use std::path::Path;
 
-use super::motion::{BOX_FPS, MotionClip, finite, ground, kinect_to_world, resample};
+use super::motion::{BOX_FPS, Floor, MotionClip, finite, kinect_to_world, resample};
 use super::{DataError, read_text};
 use crate::skeleton::{NUM_JOINTS, Positions};
 
@@ -46,7 +48,11 @@ pub fn read_dir(dir: &Path) -> Result<UtkLoad, DataError> {
             out.skipped.push(format!("utkinect:{seq}: listed in actionLabel.txt, no {}", path.display()));
             continue;
         }
-        let (ids, frames) = parse_joints(&path, &read_text(&path)?)?;
+        let (ids, mut frames) = parse_joints(&path, &read_text(&path)?)?;
+        // One sensor pose per sequence: its floor is fitted on every frame, walks included.
+        if let Some(floor) = Floor::fit(&frames) {
+            floor.apply(&mut frames);
+        }
         let subject = seq.split('_').next().unwrap_or(&seq).to_owned();
         for (label, range) in &actions {
             let Some((start, end)) = *range else {
@@ -73,8 +79,7 @@ pub fn read_dir(dir: &Path) -> Result<UtkLoad, DataError> {
                 out.skipped.push(format!("utkinect:{seq}:{label}: no frames in {start}..={end}"));
                 continue;
             }
-            let mut frames = resample(&t, &f, BOX_FPS, 0.1);
-            ground(&mut frames);
+            let frames = resample(&t, &f, BOX_FPS, 0.1);
             out.clips.push(MotionClip {
                 source: format!("utkinect:{seq}:{label}@{start}"),
                 subject: format!("utkinect:{subject}"),
