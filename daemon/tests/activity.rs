@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use hrc_guard::activity::WINDOW;
 use hrc_guard::activity::dataset::{self, Sequence, Source};
 use hrc_guard::activity::features::NUM_FEATURES;
-use hrc_guard::io::motion::{Floor, MotionClip};
+use hrc_guard::io::motion::{Floor, MotionClip, lowest_foot};
 use hrc_guard::io::{bvh, msr_action3d, utkinect};
 use hrc_guard::skeleton::{NUM_JOINTS, Positions};
 
@@ -107,8 +107,7 @@ fn utkinect_importer_on_the_real_set() {
     // s03_e01's pick-up, whose hidden left foot Kinect put 0.45 m under the floor: grounded on its
     // standing frames now (a 5th-percentile shift lifted it 0.4 m off the floor).
     let pick = l.clips.iter().find(|c| c.source.starts_with("utkinect:s03_e01:pickUp")).unwrap();
-    let mut lows: Vec<f64> =
-        pick.frames.iter().filter_map(|f| f[11..15].iter().flatten().map(|p| p[2]).min_by(f64::total_cmp)).collect();
+    let mut lows: Vec<f64> = pick.frames.iter().filter_map(|f| lowest_foot(f).map(|p| p[2])).collect();
     lows.sort_by(f64::total_cmp);
     assert!(lows[lows.len() / 2].abs() < 0.08, "median lowest foot {}", lows[lows.len() / 2]);
 }

@@ -3,6 +3,8 @@
 //! metres), grounding (the lowest foot on the floor), levelling a depth sensor's tilted floor, and
 //! resampling to the box's frame rate.
 
+use nalgebra::{Rotation3, Vector3};
+
 use crate::skeleton::{NUM_JOINTS, Positions};
 
 /// The box's frame rate, Hz: every clip is resampled to it before windows are cut.
@@ -53,7 +55,7 @@ pub fn ground(frames: &mut [Positions]) {
 }
 
 /// The lowest ankle or foot of a frame.
-fn lowest_foot(f: &Positions) -> Option<[f64; 3]> {
+pub fn lowest_foot(f: &Positions) -> Option<[f64; 3]> {
     f[11..15].iter().flatten().copied().min_by(|a, b| a[2].total_cmp(&b[2]))
 }
 
@@ -139,25 +141,18 @@ impl Floor {
     /// puts the floor at Z = 0, and drops joints more than [`BELOW_FLOOR_M`] under it. Returns the
     /// number of joints dropped.
     pub fn apply(&self, frames: &mut [Positions]) -> usize {
-        let len = (self.b * self.b + self.c * self.c + 1.0).sqrt();
-        let n = [-self.b / len, -self.c / len, 1.0 / len];
-        // Rodrigues about axis n x Z (= (n_y, -n_x, 0)), by the angle between n and Z.
-        let (s, cth) = (n[0].hypot(n[1]), n[2]);
-        let (kx, ky) = if s > 1e-12 { (n[1] / s, -n[0] / s) } else { (1.0, 0.0) };
-        let rot = |p: [f64; 3]| {
-            let k = [kx, ky, 0.0];
-            let kxp = [k[1] * p[2] - k[2] * p[1], k[2] * p[0] - k[0] * p[2], k[0] * p[1] - k[1] * p[0]];
-            let kdp = k[0] * p[0] + k[1] * p[1];
-            std::array::from_fn(|i| p[i] * cth + kxp[i] * s + k[i] * kdp * (1.0 - cth))
-        };
+        let normal = Vector3::new(-self.b, -self.c, 1.0);
+        let len = normal.norm();
+        // The normal's Z is 1, never opposite to +Z: the rotation always exists.
+        let rot = Rotation3::rotation_between(&normal, &Vector3::z()).unwrap_or_else(Rotation3::identity);
         // The plane's points are at n . p = a / len; rotated, at Z = a / len.
         let z0 = self.a / len;
         let mut dropped = 0;
         for f in frames.iter_mut() {
             for slot in f.iter_mut() {
                 if let Some(p) = *slot {
-                    let mut q: [f64; 3] = rot(p);
-                    q[2] -= z0;
+                    let r = rot * Vector3::from(p);
+                    let q = [r.x, r.y, r.z - z0];
                     if q[2] < -BELOW_FLOOR_M {
                         *slot = None;
                         dropped += 1;
