@@ -66,7 +66,7 @@ fn peak_bytes(model: &ModelFile) -> usize {
 
 fn bench(c: &mut Criterion) {
     let x = frames();
-    let shipped = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../data/models/activity-v2.postcard"));
+    let shipped = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../data/models/activity-3d.postcard"));
     for hidden in [16, 32, 64, 128, 500] {
         let m = random_model(InputKind::Fused3D, hidden, 1);
         eprintln!(
@@ -74,10 +74,10 @@ fn bench(c: &mut Criterion) {
             m.to_bytes().len(),
             peak_bytes(&m)
         );
-        let mut q = Network::int8(&m);
+        let mut q = Network::int8(m.hidden, &m.members[0]);
         c.bench_function(&format!("activity_window_int8_h{hidden}"), |b| b.iter(|| black_box(q.window(black_box(&x)))));
         if hidden == 64 || hidden == 500 {
-            let mut f = Network::float(&m);
+            let mut f = Network::float(m.hidden, &m.members[0]);
             c.bench_function(&format!("activity_window_float_h{hidden}"), |b| {
                 b.iter(|| black_box(f.window(black_box(&x))))
             });
@@ -90,7 +90,14 @@ fn bench(c: &mut Criterion) {
         }
     }
     if let Ok(m) = ModelFile::load(shipped) {
-        eprintln!("shipped model {}: {} units, peak heap {} bytes", shipped.display(), m.hidden, peak_bytes(&m));
+        eprintln!(
+            "shipped model {}: {} member(s) of {} units, file {} bytes, peak heap {} bytes",
+            shipped.display(),
+            m.members.len(),
+            m.hidden,
+            m.to_bytes().len(),
+            peak_bytes(&m)
+        );
         let mut cl = ActivityClassifier::new(&m, 30.0, 1);
         for i in 0..WINDOW {
             cl.push(&pose(i));

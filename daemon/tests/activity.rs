@@ -223,7 +223,7 @@ fn eval_activity_cli_json_and_bad_model_file() {
         assert!(!tmp.path().join("never.postcard").exists());
     }
     let Some(msr) = shared("msr-action3d") else { return };
-    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/models/activity-v2.postcard");
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/models/activity-3d.postcard");
     let out = std::process::Command::new(bin)
         .args(["eval", "activity", "--model", model.to_str().unwrap()])
         .arg("--data")
@@ -252,8 +252,53 @@ fn eval_activity_cli_json_and_bad_model_file() {
         assert!(v.get(key).is_some(), "missing {key}");
     }
     assert_eq!(v["confusion"].as_array().unwrap().len(), 10);
+    assert_eq!(v["members"], 3, "the shipped 3D model is an ensemble of three seeds");
     assert!(v["windows"].as_u64().unwrap() > 0);
     // int8 within 1 percentage point of float.
     assert!((v["accuracy"].as_f64().unwrap() - v["accuracy_float"].as_f64().unwrap()).abs() <= 0.01);
     assert!(tmp.path().join("confusion-4cam.png").is_file() && tmp.path().join("pr-curves-4cam.svg").is_file());
+}
+
+#[test]
+fn ensemble_cli_combines_like_models_and_refuses_unlike_ones() {
+    let bin = env!("CARGO_BIN_EXE_hrc-guard");
+    let tmp = tempfile::tempdir().unwrap();
+    let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/models");
+    let (three_d, one_cam) = (models.join("activity-3d.postcard"), models.join("activity-1cam.postcard"));
+    // A 3D and a one-camera model cannot be averaged: the error names both files, nothing is written.
+    let out_bad = tmp.path().join("mixed.postcard");
+    let out = std::process::Command::new(bin)
+        .arg("ensemble")
+        .args([&three_d, &one_cam])
+        .arg("--out")
+        .arg(&out_bad)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("differs from model 1 in its input"), "{err}");
+    assert!(err.contains("activity-1cam.postcard") && err.contains("activity-3d.postcard"), "{err}");
+    assert!(!out_bad.exists());
+    // One model alone is not an ensemble (a usage error).
+    let out =
+        std::process::Command::new(bin).arg("ensemble").arg(&three_d).arg("--out").arg(&out_bad).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    // Two like models: their members, in order, and the shared test subjects.
+    let out_ok = tmp.path().join("six.postcard");
+    let out = std::process::Command::new(bin)
+        .arg("ensemble")
+        .args([&three_d, &three_d])
+        .arg("--out")
+        .arg(&out_ok)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (a, e) = (
+        hrc_guard::activity::ModelFile::load(&three_d).unwrap(),
+        hrc_guard::activity::ModelFile::load(&out_ok).unwrap(),
+    );
+    assert_eq!(e.members.len(), 6);
+    assert_eq!(e.members[3], a.members[0]);
+    assert_eq!(e.provenance.test_subjects, a.provenance.test_subjects);
+    assert!(e.provenance.command.starts_with("hrc-guard ensemble "), "{}", e.provenance.command);
 }

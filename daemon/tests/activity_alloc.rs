@@ -9,7 +9,7 @@ use counting_alloc::counted;
 use hrc_guard::activity::{ActivityClassifier, ModelFile};
 use hrc_guard::skeleton::{Joint3D, Pose3D};
 
-const MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/models/activity-v2.postcard");
+const MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/models/activity-3d.postcard");
 
 fn pose(i: usize) -> Pose3D {
     let mut p = Pose3D::empty(i as u64 * 33_333_333);

@@ -4,7 +4,7 @@
 use hrc_guard::activity::class_index;
 use hrc_guard::activity::dataset::Sequence;
 use hrc_guard::activity::features::NUM_FEATURES;
-use hrc_guard::activity::infer::Network;
+use hrc_guard::activity::infer::Ensemble;
 use hrc_guard::activity::model::{InputKind, ModelFile, Provenance};
 use hrc_guard::activity::train::{TrainConfig, train};
 use hrc_guard::safety::Activity;
@@ -37,7 +37,7 @@ fn tiny_training_is_deterministic_and_learns() {
     assert_eq!(a.weights, b.weights, "same seed, same weights");
     assert!(a.val_accuracy > 0.9, "accuracy {}", a.val_accuracy);
     let model = ModelFile::new(InputKind::Fused3D, 8, a.mean, a.inv_std, a.weights, Provenance::default());
-    let mut net = Network::int8(&model);
+    let mut net = Ensemble::int8(&model);
     let right = all
         .iter()
         .filter(|(i, s)| {

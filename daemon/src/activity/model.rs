@@ -1,9 +1,11 @@
-//! The activity model file: a versioned header, then postcard. It holds the float weights (for
-//! comparison and re-quantisation), the int8 weights with one scale per output row, the input
-//! normalisation, the class names and how the model was made.
+//! The activity model file: a versioned header, then postcard. It holds one or more members (an
+//! ensemble whose class probabilities are averaged), each with its float weights (for comparison
+//! and re-quantisation), its int8 weights with one scale per output row, its input normalisation
+//! and how it was trained; and the class names and the data the members share.
 //!
 //! Layout: 8 bytes magic `HRCACTv\0`, u32 LE format version, u64 LE payload length, u64 LE FNV-1a
 //! hash of the payload, the postcard payload. Every way a file can be wrong has its own error.
+//! Version 2 (one network, no member list) is still read, as a one-member model.
 
 use std::path::Path;
 
@@ -13,9 +15,14 @@ use super::features::NUM_FEATURES;
 use super::{CLASSES, NUM_CLASSES};
 
 const MAGIC: &[u8; 8] = b"HRCACTv\0";
-/// The format version this build writes and reads (2: the one-camera features are lifted onto
-/// the person's upright plane, see `features`; a version-1 file is refused, retrain).
-pub const FORMAT_VERSION: u32 = 2;
+/// The format version this build writes (3: a list of members). It also reads version 2 (the
+/// one-camera features lifted onto the person's upright plane, see `features`, one network); a
+/// version-1 file is refused, retrain.
+pub const FORMAT_VERSION: u32 = 3;
+/// The oldest version this build reads.
+const OLDEST_READ: u32 = 2;
+/// At most this many members (each costs one network's time per classification).
+pub const MAX_MEMBERS: usize = 8;
 /// Width of the two dense layers (the paper's 100).
 pub const DENSE: usize = 100;
 
@@ -115,19 +122,9 @@ pub struct Provenance {
     pub placements: usize,
 }
 
-/// A complete model.
+/// One trained network of a model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ModelFile {
-    /// Input kind.
-    pub input: InputKind,
-    /// Class names in output order.
-    pub classes: Vec<String>,
-    /// LSTM hidden units H.
-    pub hidden: usize,
-    /// Features per frame F.
-    pub features: usize,
-    /// Frames per window.
-    pub window: usize,
+pub struct Member {
     /// Per-feature mean subtracted before the network.
     pub feature_mean: Vec<f32>,
     /// Per-feature scale (1 / std) applied after the mean.
@@ -136,8 +133,63 @@ pub struct ModelFile {
     pub float: FloatWeights,
     /// int8 weights.
     pub int8: QuantWeights,
-    /// How it was made.
+    /// How this network was trained.
     pub provenance: Provenance,
+}
+
+/// A complete model: one member, or an ensemble of members trained on the same data and split.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelFile {
+    /// Input kind.
+    pub input: InputKind,
+    /// Class names in output order.
+    pub classes: Vec<String>,
+    /// LSTM hidden units H (the same in every member).
+    pub hidden: usize,
+    /// Features per frame F.
+    pub features: usize,
+    /// Frames per window.
+    pub window: usize,
+    /// The networks, at least one; their probabilities are averaged.
+    pub members: Vec<Member>,
+    /// The data the members share (seed, split, test subjects, cameras, placements) and the
+    /// command that made this file; for one member, its own provenance.
+    pub provenance: Provenance,
+}
+
+/// Version 2's payload: one network (read and turned into one member).
+#[derive(Deserialize)]
+struct ModelFileV2 {
+    input: InputKind,
+    classes: Vec<String>,
+    hidden: usize,
+    features: usize,
+    window: usize,
+    feature_mean: Vec<f32>,
+    feature_inv_std: Vec<f32>,
+    float: FloatWeights,
+    int8: QuantWeights,
+    provenance: Provenance,
+}
+
+impl From<ModelFileV2> for ModelFile {
+    fn from(v: ModelFileV2) -> ModelFile {
+        ModelFile {
+            input: v.input,
+            classes: v.classes,
+            hidden: v.hidden,
+            features: v.features,
+            window: v.window,
+            members: vec![Member {
+                feature_mean: v.feature_mean,
+                feature_inv_std: v.feature_inv_std,
+                float: v.float,
+                int8: v.int8,
+                provenance: v.provenance.clone(),
+            }],
+            provenance: v.provenance,
+        }
+    }
 }
 
 /// A model file that cannot be used.
@@ -159,7 +211,7 @@ pub enum ModelError {
     },
     /// A version this build does not read.
     #[error(
-        "{path}: model format version {found}, this build reads version {FORMAT_VERSION}; retrain with `hrc-guard train`"
+        "{path}: model format version {found}, this build reads versions {OLDEST_READ}-{FORMAT_VERSION}; retrain with `hrc-guard train`"
     )]
     Version {
         /// The file.
@@ -182,7 +234,7 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 }
 
 impl ModelFile {
-    /// Builds the model from float weights, quantising them.
+    /// Builds a one-member model from float weights, quantising them.
     pub fn new(
         input: InputKind,
         hidden: usize,
@@ -204,12 +256,43 @@ impl ModelFile {
             hidden,
             features: f,
             window: super::WINDOW,
-            feature_mean,
-            feature_inv_std,
-            float,
-            int8,
+            members: vec![Member { feature_mean, feature_inv_std, float, int8, provenance: provenance.clone() }],
             provenance,
         }
+    }
+
+    /// One model of all the members of `parts`, which must read the same input with the same
+    /// size and come from the same data, placements and split (else a part's training windows
+    /// could be another's test windows). `command` is recorded; the validation accuracy is the
+    /// members' mean.
+    pub fn ensemble(parts: &[ModelFile], command: String) -> Result<ModelFile, String> {
+        let first = parts.first().ok_or("no model to combine")?;
+        let p0 = &first.provenance;
+        for (i, m) in parts.iter().enumerate().skip(1) {
+            let p = &m.provenance;
+            let differs = [
+                ("input", m.input != first.input),
+                ("hidden units", m.hidden != first.hidden),
+                ("classes", m.classes != first.classes),
+                ("data seed", p.seed != p0.seed),
+                ("split", p.split != p0.split),
+                ("test subjects", p.test_subjects != p0.test_subjects),
+                ("camera counts", p.cameras != p0.cameras),
+                ("placements", p.placements != p0.placements),
+            ];
+            if let Some((what, _)) = differs.iter().find(|(_, d)| *d) {
+                return Err(format!("model {} differs from model 1 in its {what}; members must share them", i + 1));
+            }
+        }
+        let members: Vec<Member> = parts.iter().flat_map(|m| m.members.iter().cloned()).collect();
+        if members.len() > MAX_MEMBERS {
+            return Err(format!("{} members, at most {MAX_MEMBERS}", members.len()));
+        }
+        let val = members.iter().map(|m| m.provenance.val_accuracy).sum::<f64>() / members.len() as f64;
+        let provenance = Provenance { command, epochs: (0, 0), val_accuracy: val, ..p0.clone() };
+        let m = ModelFile { members, provenance, ..first.clone() };
+        m.validate()?;
+        Ok(m)
     }
 
     /// The file's bytes.
@@ -234,7 +317,7 @@ impl ModelFile {
             return Err(corrupt(format!("{} bytes, shorter than the header", bytes.len())));
         }
         let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
-        if version != FORMAT_VERSION {
+        if !(OLDEST_READ..=FORMAT_VERSION).contains(&version) {
             return Err(ModelError::Version { path: path.to_owned(), found: version });
         }
         let len = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes")) as usize;
@@ -246,7 +329,12 @@ impl ModelFile {
         if fnv1a(payload) != hash {
             return Err(corrupt("checksum mismatch (the file was damaged)".into()));
         }
-        let m: ModelFile = postcard::from_bytes(payload).map_err(|e| corrupt(format!("decoding: {e}")))?;
+        let decoded = if version == 2 {
+            postcard::from_bytes::<ModelFileV2>(payload).map(ModelFile::from)
+        } else {
+            postcard::from_bytes::<ModelFile>(payload)
+        };
+        let m = decoded.map_err(|e| corrupt(format!("decoding: {e}")))?;
         m.validate().map_err(corrupt)?;
         Ok(m)
     }
@@ -283,6 +371,19 @@ impl ModelFile {
         if self.classes != names {
             return Err(format!("classes {:?}, expected {:?}", self.classes, names));
         }
+        if self.members.is_empty() || self.members.len() > MAX_MEMBERS {
+            return Err(format!("{} members, expected 1-{MAX_MEMBERS}", self.members.len()));
+        }
+        for (i, m) in self.members.iter().enumerate() {
+            m.validate(h, f).map_err(|e| if self.members.len() > 1 { format!("member {}: {e}", i + 1) } else { e })?;
+        }
+        Ok(())
+    }
+}
+
+impl Member {
+    /// Checks every shape against `h` hidden units and `f` features.
+    fn validate(&self, h: usize, f: usize) -> Result<(), String> {
         let w = &self.float;
         let checks: [(&str, usize, usize); 10] = [
             ("feature_mean", self.feature_mean.len(), f),
@@ -377,6 +478,7 @@ mod tests {
         assert!(err(&v).contains("version 9"), "{}", err(&v));
         // A version-1 file (pixel-offset 2D features) is refused with the way out, not misread.
         v[8] = 1;
+        assert!(err(&v).contains("versions 2-3"), "{}", err(&v));
         assert!(err(&v).contains("version 1") && err(&v).contains("retrain"), "{}", err(&v));
         assert!(err(&good[..good.len() - 5]).contains("truncated"));
         let mut v = good.clone();
@@ -386,7 +488,7 @@ mod tests {
         assert!(err(&good[..20]).contains("shorter than the header"));
         // Consistent checksum, inconsistent shapes: caught by validation.
         let mut bad = m.clone();
-        bad.float.d1_b.pop();
+        bad.members[0].float.d1_b.pop();
         assert!(err(&bad.to_bytes()).contains("d1_b has 99 values"), "{}", err(&bad.to_bytes()));
         let mut bad = m.clone();
         bad.classes.swap(0, 1);
@@ -395,13 +497,107 @@ mod tests {
         assert!(e.contains("/nonexistent/model.postcard"), "{e}");
     }
 
+    /// Version 2's layout, written as that build wrote it.
+    #[derive(Serialize)]
+    struct V2<'a> {
+        input: InputKind,
+        classes: &'a [String],
+        hidden: usize,
+        features: usize,
+        window: usize,
+        feature_mean: &'a [f32],
+        feature_inv_std: &'a [f32],
+        float: &'a FloatWeights,
+        int8: &'a QuantWeights,
+        provenance: &'a Provenance,
+    }
+
+    #[test]
+    fn a_version_2_file_reads_as_one_member() {
+        let m = random_model(InputKind::Camera2D, 8, 5);
+        let x = &m.members[0];
+        let v2 = V2 {
+            input: m.input,
+            classes: &m.classes,
+            hidden: m.hidden,
+            features: m.features,
+            window: m.window,
+            feature_mean: &x.feature_mean,
+            feature_inv_std: &x.feature_inv_std,
+            float: &x.float,
+            int8: &x.int8,
+            provenance: &m.provenance,
+        };
+        let payload = postcard::to_allocvec(&v2).unwrap();
+        let mut bytes = MAGIC.to_vec();
+        bytes.extend_from_slice(&2u32.to_le_bytes());
+        bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        bytes.extend_from_slice(&fnv1a(&payload).to_le_bytes());
+        bytes.extend_from_slice(&payload);
+        assert_eq!(ModelFile::from_bytes("old.postcard", &bytes).unwrap(), m);
+        // The same payload called version 3 is not a version-3 model.
+        bytes[8] = 3;
+        let e = ModelFile::from_bytes("old.postcard", &bytes).unwrap_err().to_string();
+        assert!(e.contains("corrupt") && e.contains("old.postcard"), "{e}");
+    }
+
+    #[test]
+    fn an_ensemble_keeps_every_member_and_refuses_mixed_data() {
+        let with = |seed, split: &str, subjects: &[&str]| {
+            let mut m = random_model(InputKind::Fused3D, 8, seed);
+            let p = Provenance {
+                seed: 1,
+                split: split.into(),
+                test_subjects: subjects.iter().map(|s| s.to_string()).collect(),
+                val_accuracy: seed as f64 / 10.0,
+                placements: 2,
+                cameras: vec![2, 3, 4],
+                ..Provenance::default()
+            };
+            m.provenance = p.clone();
+            m.members[0].provenance = p;
+            m
+        };
+        let (a, b) = (with(1, "subject", &["s01"]), with(2, "subject", &["s01"]));
+        let e = ModelFile::ensemble(&[a.clone(), b.clone()], "ensemble a b".into()).unwrap();
+        assert_eq!(e.members.len(), 2);
+        assert_eq!(e.members[1], b.members[0]);
+        assert!((e.provenance.val_accuracy - 0.15).abs() < 1e-12);
+        assert_eq!(e.provenance.command, "ensemble a b");
+        assert_eq!(ModelFile::from_bytes("e", &e.to_bytes()).unwrap(), e);
+        // An ensemble of an ensemble flattens.
+        assert_eq!(ModelFile::ensemble(&[e.clone(), a.clone()], "x".into()).unwrap().members.len(), 3);
+        let err = |parts: &[ModelFile]| ModelFile::ensemble(parts, "x".into()).unwrap_err();
+        assert!(
+            err(&[a.clone(), with(3, "subject", &["s02"])])
+                .contains("model 2 differs from model 1 in its test subjects")
+        );
+        assert!(err(&[a.clone(), with(3, "random", &[])]).contains("split"));
+        assert!(err(&[a.clone(), random_model(InputKind::Camera2D, 8, 4)]).contains("input"));
+        assert!(
+            err(&[a.clone(), {
+                let mut m = with(3, "subject", &["s01"]);
+                m.hidden = 9;
+                m
+            }])
+            .contains("hidden units")
+        );
+        assert!(err(&vec![a.clone(); MAX_MEMBERS + 1]).contains("at most"));
+        assert!(err(&[]).contains("no model"));
+        // A damaged second member is named.
+        let mut bad = e.clone();
+        bad.members[1].float.out_b.pop();
+        let msg = ModelFile::from_bytes("e.postcard", &bad.to_bytes()).unwrap_err().to_string();
+        assert!(msg.contains("member 2: out_b has 9 values"), "{msg}");
+    }
+
     #[test]
     fn quantisation_error_is_bounded_by_half_a_step() {
         let m = random_model(InputKind::Fused3D, 16, 3);
-        let q = &m.int8.lstm_w;
+        let q = &m.members[0].int8.lstm_w;
         for r in 0..q.rows {
             for c in 0..q.cols {
-                let w = m.float.lstm_w[r * q.cols + c];
+                let w = m.members[0].float.lstm_w[r * q.cols + c];
                 let back = q.q[r * q.cols + c] as f32 * q.scale[r];
                 assert!((w - back).abs() <= 0.5 * q.scale[r] + 1e-7);
             }

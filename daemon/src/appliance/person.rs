@@ -78,7 +78,7 @@ impl PersonSlot for PersonState {
 mod tests {
     use super::*;
 
-    const MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/models/activity-v2.postcard");
+    const MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/models/activity-3d.postcard");
 
     #[test]
     fn the_rate_must_be_the_box_rate_or_a_multiple() {
@@ -89,7 +89,7 @@ mod tests {
             let e = check_activity_rate(&m, fps).unwrap_err();
             assert!(e.contains(&format!("capture.fps = {fps}")), "{e}");
         }
-        let m2 = ModelFile::load(std::path::Path::new(&MODEL.replace("v2.", "v2-1cam."))).unwrap();
+        let m2 = ModelFile::load(std::path::Path::new(&MODEL.replace("3d.", "1cam."))).unwrap();
         assert!(check_activity_rate(&m2, 30).unwrap_err().contains("3D model"));
     }
 

@@ -1,5 +1,5 @@
-//! `hrc-guard train` and `hrc-guard eval activity`: the activity model from the shared recordings,
-//! and its scores per camera count.
+//! `hrc-guard train`, `hrc-guard ensemble` and `hrc-guard eval activity`: the activity model from
+//! the shared recordings, several of them as one, and their scores per camera count.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -10,7 +10,7 @@ use serde_json::json;
 
 use crate::activity::dataset::{self, LabelledClip, PrepConfig, Sequence, Source};
 use crate::activity::features::{FeatureVec, NUM_FEATURES};
-use crate::activity::infer::{MatVec, Network};
+use crate::activity::infer::{Ensemble, MatVec};
 use crate::activity::metrics::{self, Scored};
 #[cfg(feature = "train")]
 use crate::activity::model::Provenance;
@@ -39,8 +39,8 @@ pub struct TrainArgs {
     /// Camera counts to train on, e.g. `2,3,4` (fused 3D) or `1` (one camera's 2D joints).
     #[arg(long, value_delimiter = ',', default_value = "2,3,4")]
     pub cameras: Vec<usize>,
-    /// LSTM units (the paper's 500; the shipped models have 32: see the README's size table).
-    #[arg(long, default_value_t = 16)]
+    /// LSTM units (the paper's 500; 32, the shipped models' size, won the README's size table).
+    #[arg(long, default_value_t = 32)]
     pub hidden: usize,
     /// Epochs at most (the paper's 100).
     #[arg(long, default_value_t = 100)]
@@ -89,6 +89,38 @@ pub struct TrainArgs {
     /// Print one JSON document.
     #[arg(long)]
     pub json: bool,
+}
+
+/// Options of `ensemble`.
+#[derive(Debug, Args)]
+pub struct EnsembleArgs {
+    /// The models to combine (at least two), trained on the same data, placements and split
+    /// (`train` with the same `--seed` and different `--train-seed`s).
+    #[arg(required = true, num_args = 2..)]
+    pub models: Vec<PathBuf>,
+    /// The combined model file.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Runs `ensemble`.
+pub fn run_ensemble(a: EnsembleArgs) -> Result<()> {
+    let parts = a.models.iter().map(|p| ModelFile::load(p)).collect::<Result<Vec<_>, _>>()?;
+    let names: Vec<String> = a.models.iter().map(|p| p.display().to_string()).collect();
+    let command = format!("hrc-guard ensemble {} --out {}", names.join(" "), a.out.display());
+    let model =
+        ModelFile::ensemble(&parts, command).map_err(|e| anyhow::anyhow!("{e} (models: {})", names.join(", ")))?;
+    model.save(&a.out)?;
+    let size = std::fs::metadata(&a.out).map(|m| m.len()).unwrap_or(0);
+    println!(
+        "{}: {} members ({:?}, {} units), {size} bytes; validation accuracy {:.1} % (members' mean)",
+        a.out.display(),
+        model.members.len(),
+        model.input,
+        model.hidden,
+        model.provenance.val_accuracy * 100.0
+    );
+    Ok(())
 }
 
 /// Options of `eval activity`.
@@ -172,12 +204,12 @@ fn prepare_per_count(
     Ok(seqs)
 }
 
-fn rows(seq: &Sequence, start: usize) -> impl Iterator<Item = &FeatureVec> {
+fn rows(seq: &Sequence, start: usize) -> impl Iterator<Item = &FeatureVec> + Clone {
     seq.window(start).chunks_exact(NUM_FEATURES).map(|r| r.try_into().expect("rows are NUM_FEATURES wide"))
 }
 
 /// Scores windows with a network.
-pub fn score<M: MatVec>(net: &mut Network<M>, seqs: &[Sequence], windows: &[(usize, usize)]) -> Vec<Scored> {
+pub fn score<M: MatVec>(net: &mut Ensemble<M>, seqs: &[Sequence], windows: &[(usize, usize)]) -> Vec<Scored> {
     windows
         .iter()
         .map(|&(i, s)| Scored {
@@ -260,8 +292,8 @@ pub fn run_train(a: TrainArgs) -> Result<()> {
     let model = ModelFile::new(kind, a.hidden, trained.mean, trained.inv_std, trained.weights, provenance);
     model.save(&a.out)?;
     let size = std::fs::metadata(&a.out).map(|m| m.len()).unwrap_or(0);
-    let int8 = score(&mut Network::int8(&model), &seqs, &split.test);
-    let float = score(&mut Network::float(&model), &seqs, &split.test);
+    let int8 = score(&mut Ensemble::int8(&model), &seqs, &split.test);
+    let float = score(&mut Ensemble::float(&model), &seqs, &split.test);
     let mut test = metrics::report(&int8);
     test["accuracy_float"] = json!(metrics::accuracy(&float));
     let real_float: Vec<Scored> = float.iter().filter(|s| !s.synthetic).copied().collect();
@@ -391,9 +423,9 @@ pub fn run_eval(a: EvalActivityArgs) -> Result<()> {
         );
     }
     let t0 = Instant::now();
-    let int8 = score(&mut Network::int8(&model), &seqs, &windows);
+    let int8 = score(&mut Ensemble::int8(&model), &seqs, &windows);
     let us_per_window = t0.elapsed().as_secs_f64() * 1e6 / windows.len() as f64;
-    let float = score(&mut Network::float(&model), &seqs, &windows);
+    let float = score(&mut Ensemble::float(&model), &seqs, &windows);
     std::fs::create_dir_all(&a.report).with_context(|| format!("creating {}", a.report.display()))?;
     let png = a.report.join(format!("confusion-{}cam.png", a.cameras));
     metrics::confusion_png(&int8, &png).with_context(|| format!("writing {}", png.display()))?;
@@ -403,6 +435,7 @@ pub fn run_eval(a: EvalActivityArgs) -> Result<()> {
     doc["accuracy_float"] = json!(metrics::accuracy(&float));
     doc["cameras"] = json!(a.cameras);
     doc["model"] = json!(a.model.display().to_string());
+    doc["members"] = json!(model.members.len());
     doc["split"] = json!(if a.all_subjects { "all".to_owned() } else { p.split.clone() });
     doc["test_subjects"] = json!(p.test_subjects);
     doc["us_per_window_int8"] = json!(us_per_window);

@@ -32,7 +32,7 @@ pub const BUNDLED_DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/pos
 pub const BUNDLED_SCENARIO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/scenarios/pose2sim_balancing.toml");
 
 /// The activity model shipped with the project (`hrc-guard train` output, int8).
-pub const BUNDLED_ACTIVITY_MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/models/activity-v2.postcard");
+pub const BUNDLED_ACTIVITY_MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/models/activity-3d.postcard");
 
 /// Options of `demo`.
 #[derive(Debug, Args)]

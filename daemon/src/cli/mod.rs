@@ -54,6 +54,8 @@ pub enum Command {
     MeasureReaction(measure::MeasureArgs),
     /// Watch a dynamic (square-wave) output for a while: its rate and longest gap between edges.
     MeasureWave(measure::WaveArgs),
+    /// Combine activity models trained on the same data into one (their probabilities averaged).
+    Ensemble(activity::EnsembleArgs),
     /// Train the activity model from labelled recordings (placed in the virtual lab, fused).
     #[cfg(feature = "train")]
     Train(activity::TrainArgs),
@@ -85,6 +87,7 @@ pub fn main() -> std::process::ExitCode {
         Command::MeasureReaction(a) => measure::run(a),
         Command::MeasureWave(a) => measure::run_wave(a),
         Command::Record(a) => record::run(a),
+        Command::Ensemble(a) => activity::run_ensemble(a),
         #[cfg(feature = "train")]
         Command::Train(a) => activity::run_train(a),
     };
