@@ -261,37 +261,31 @@ fn eval_activity_cli_json_and_bad_model_file() {
 
 #[test]
 fn ensemble_cli_combines_like_models_and_refuses_unlike_ones() {
-    let bin = env!("CARGO_BIN_EXE_hrc-guard");
     let tmp = tempfile::tempdir().unwrap();
     let models = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/models");
     let (three_d, one_cam) = (models.join("activity-3d.postcard"), models.join("activity-1cam.postcard"));
+    let ensemble = |inputs: &[&PathBuf], out: &Path| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_hrc-guard"))
+            .arg("ensemble")
+            .args(inputs)
+            .arg("--out")
+            .arg(out)
+            .output()
+            .unwrap()
+    };
     // A 3D and a one-camera model cannot be averaged: the error names both files, nothing is written.
     let out_bad = tmp.path().join("mixed.postcard");
-    let out = std::process::Command::new(bin)
-        .arg("ensemble")
-        .args([&three_d, &one_cam])
-        .arg("--out")
-        .arg(&out_bad)
-        .output()
-        .unwrap();
+    let out = ensemble(&[&three_d, &one_cam], &out_bad);
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("differs from model 1 in its input"), "{err}");
     assert!(err.contains("activity-1cam.postcard") && err.contains("activity-3d.postcard"), "{err}");
     assert!(!out_bad.exists());
     // One model alone is not an ensemble (a usage error).
-    let out =
-        std::process::Command::new(bin).arg("ensemble").arg(&three_d).arg("--out").arg(&out_bad).output().unwrap();
-    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(ensemble(&[&three_d], &out_bad).status.code(), Some(2));
     // Two like models: their members, in order, and the shared test subjects.
     let out_ok = tmp.path().join("six.postcard");
-    let out = std::process::Command::new(bin)
-        .arg("ensemble")
-        .args([&three_d, &three_d])
-        .arg("--out")
-        .arg(&out_ok)
-        .output()
-        .unwrap();
+    let out = ensemble(&[&three_d, &three_d], &out_ok);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let (a, e) = (
         hrc_guard::activity::ModelFile::load(&three_d).unwrap(),
