@@ -161,7 +161,7 @@ pub fn load_activity(cfg: &ApplianceConfig) -> Result<Option<(ModelFile, u32)>> 
     let model = ModelFile::load(&a.model).with_context(|| format!("activity.model = {}", a.model.display()))?;
     let every = check_activity_rate(&model, cfg.capture.fps)
         .map_err(|e| anyhow::anyhow!("activity.model = {}: {e}", a.model.display()))?;
-    tracing::info!(model = %a.model.display(), every, "activity: one window per tracked person");
+    tracing::info!(model = %a.model.display(), members = model.members.len(), every, "activity: one window per tracked person");
     Ok(Some((model, every)))
 }
 
