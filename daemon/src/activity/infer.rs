@@ -286,10 +286,15 @@ impl<M: MatVec> Ensemble<M> {
     where
         I: IntoIterator<Item = &'a FeatureVec> + Clone,
     {
+        self.mean(|_, net| net.window(frames.clone()))
+    }
+
+    /// The mean over the members of `each(member index, its network)`, summed in member order
+    /// (the one averaging both the eval path and the classifier use, so they agree bit for bit).
+    fn mean(&mut self, mut each: impl FnMut(usize, &mut Network<M>) -> [f32; NUM_CLASSES]) -> [f32; NUM_CLASSES] {
         let mut sum = [0.0f32; NUM_CLASSES];
-        for net in &mut self.nets {
-            let p = net.window(frames.clone());
-            for (s, v) in sum.iter_mut().zip(p) {
+        for (i, net) in self.nets.iter_mut().enumerate() {
+            for (s, v) in sum.iter_mut().zip(each(i, net)) {
                 *s += v;
             }
         }
@@ -301,8 +306,8 @@ impl<M: MatVec> Ensemble<M> {
 /// The activity stage for one tracked person: poses in, class probabilities out.
 pub struct ActivityClassifier {
     kind: InputKind,
-    /// One int8 network per member.
-    nets: Vec<Network<QMatrix>>,
+    /// The members' int8 networks.
+    ens: Ensemble<QMatrix>,
     /// Per member, the input projections of the last `WINDOW` frames: a ring whose oldest
     /// frame is at `next` once full.
     projections: Vec<Vec<f32>>,
@@ -319,11 +324,11 @@ impl ActivityClassifier {
     /// A classifier for `model`, fed at `fps`, classifying every `hop` frames (>= 1) once a window
     /// is full. All memory is taken here.
     pub fn new(model: &ModelFile, fps: f64, hop: usize) -> Self {
-        let nets: Vec<Network<QMatrix>> = model.members.iter().map(|m| Network::int8(model.hidden, m)).collect();
+        let ens = Ensemble::int8(model);
         ActivityClassifier {
             kind: model.input,
-            projections: nets.iter().map(|n| vec![0.0; WINDOW * n.projection_len()]).collect(),
-            nets,
+            projections: ens.nets.iter().map(|n| vec![0.0; WINDOW * n.projection_len()]).collect(),
+            ens,
             next: 0,
             filled: 0,
             f3: Features3D::new(fps),
@@ -341,11 +346,11 @@ impl ActivityClassifier {
 
     /// The model's members.
     pub fn members(&self) -> usize {
-        self.nets.len()
+        self.ens.len()
     }
 
     fn push_features(&mut self, x: FeatureVec) -> Option<[f32; NUM_CLASSES]> {
-        for (net, ring) in self.nets.iter_mut().zip(&mut self.projections) {
+        for (net, ring) in self.ens.nets.iter_mut().zip(&mut self.projections) {
             let n = net.projection_len();
             net.project(&x, &mut ring[self.next * n..(self.next + 1) * n]);
         }
@@ -356,20 +361,16 @@ impl ActivityClassifier {
             return None;
         }
         self.since = 0;
-        let mut sum = [0.0f32; NUM_CLASSES];
-        for (net, ring) in self.nets.iter_mut().zip(&self.projections) {
+        let (projections, oldest) = (&self.projections, self.next);
+        let p = self.ens.mean(|i, net| {
             let n = net.projection_len();
             net.reset();
             for k in 0..WINDOW {
-                let slot = (self.next + k) % WINDOW;
-                net.recur(&ring[slot * n..(slot + 1) * n]);
+                let slot = (oldest + k) % WINDOW;
+                net.recur(&projections[i][slot * n..(slot + 1) * n]);
             }
-            for (s, v) in sum.iter_mut().zip(net.head()) {
-                *s += v;
-            }
-        }
-        let members = self.nets.len() as f32;
-        let p = sum.map(|v| v / members);
+            net.head()
+        });
         self.last = Some(p);
         Some(p)
     }

@@ -290,7 +290,15 @@ impl ModelFile {
         }
         let val = members.iter().map(|m| m.provenance.val_accuracy).sum::<f64>() / members.len() as f64;
         let provenance = Provenance { command, epochs: (0, 0), val_accuracy: val, ..p0.clone() };
-        let m = ModelFile { members, provenance, ..first.clone() };
+        let m = ModelFile {
+            input: first.input,
+            classes: first.classes.clone(),
+            hidden: first.hidden,
+            features: first.features,
+            window: first.window,
+            members,
+            provenance,
+        };
         m.validate()?;
         Ok(m)
     }
