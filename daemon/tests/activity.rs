@@ -256,6 +256,14 @@ fn eval_activity_cli_json_and_bad_model_file() {
     assert!(v["windows"].as_u64().unwrap() > 0);
     // int8 within 1 percentage point of float.
     assert!((v["accuracy"].as_f64().unwrap() - v["accuracy_float"].as_f64().unwrap()).abs() <= 0.01);
+    // The real windows' interval holds their accuracy, and the subjects add up to them.
+    let real = v["accuracy_real"].as_f64().unwrap();
+    let ci: Vec<f64> = v["accuracy_real_ci95"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    assert!(ci[0] <= real && real <= ci[1], "{ci:?} vs {real}");
+    let by = v["accuracy_real_by_subject"].as_object().unwrap();
+    assert!(!by.is_empty());
+    let n: u64 = by.values().map(|s| s["windows"].as_u64().unwrap()).sum();
+    assert_eq!(n, v["real_windows"].as_u64().unwrap());
     assert!(tmp.path().join("confusion-4cam.png").is_file() && tmp.path().join("pr-curves-4cam.svg").is_file());
 }
 

@@ -1,6 +1,8 @@
 //! Scores of a model on windows: accuracy, per-class and macro precision/recall/F1, the confusion
 //! matrix, accuracy on real and on synthetic windows, precision-recall curves (one class against
-//! the rest, from the predicted probability); a confusion-matrix PNG and an SVG of the curves.
+//! the rest, from the predicted probability); a confusion-matrix PNG and an SVG of the curves;
+//! how far an accuracy can be trusted when its windows come in clusters (a recording's windows
+//! overlap and share a person, so they are not independent draws): a bootstrap over recordings.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -181,9 +183,51 @@ pub fn pr_svg(s: &[Scored]) -> String {
     out
 }
 
+/// A 95 % interval of the accuracy of windows grouped by recording (`groups`: right and total
+/// windows per recording), by resampling whole recordings with replacement `resamples` times
+/// (percentile bootstrap, deterministic for `seed`). Windows of one recording overlap by 80 % and
+/// are of one person; a binomial interval over windows would pretend they were independent and
+/// come out too narrow. `None` without windows.
+pub fn cluster_bootstrap_ci95(groups: &[(usize, usize)], resamples: usize, seed: u64) -> Option<(f64, f64)> {
+    let total: usize = groups.iter().map(|g| g.1).sum();
+    if total == 0 || resamples == 0 {
+        return None;
+    }
+    let mut rng = crate::rng::Rng::new(seed);
+    let mut acc: Vec<f64> = (0..resamples)
+        .map(|_| {
+            let (mut right, mut n) = (0, 0);
+            for _ in 0..groups.len() {
+                let g = groups[(rng.next_u64() % groups.len() as u64) as usize];
+                right += g.0;
+                n += g.1;
+            }
+            if n == 0 { 0.0 } else { right as f64 / n as f64 }
+        })
+        .collect();
+    acc.sort_by(f64::total_cmp);
+    let at = |q: f64| acc[((q * (resamples - 1) as f64).round() as usize).min(resamples - 1)];
+    Some((at(0.025), at(0.975)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_bootstrap_interval_holds_the_estimate_and_widens_with_uneven_recordings() {
+        // 20 recordings of 10 windows, 90 % right: evenly (9 of 10 each) or all in two recordings.
+        let even = vec![(9, 10); 20];
+        let mut lumpy = vec![(10, 10); 18];
+        lumpy.extend([(0, 10), (0, 10)]);
+        let (lo, hi) = cluster_bootstrap_ci95(&even, 2000, 1).unwrap();
+        assert!((lo - 0.9).abs() < 1e-12 && (hi - 0.9).abs() < 1e-12, "{lo} {hi}");
+        let (lo, hi) = cluster_bootstrap_ci95(&lumpy, 2000, 1).unwrap();
+        assert!(lo < 0.85 && hi == 1.0 && lo <= 0.9 && 0.9 <= hi, "{lo} {hi}");
+        assert_eq!(cluster_bootstrap_ci95(&lumpy, 2000, 1), cluster_bootstrap_ci95(&lumpy, 2000, 1));
+        assert_eq!(cluster_bootstrap_ci95(&[], 2000, 1), None);
+        assert_eq!(cluster_bootstrap_ci95(&[(0, 0)], 2000, 1), None);
+    }
 
     fn sc(truth: usize, pred: usize, synthetic: bool) -> Scored {
         let mut probs = [0.0; NUM_CLASSES];

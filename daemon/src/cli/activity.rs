@@ -394,6 +394,32 @@ fn errors_by_clip(seqs: &[Sequence], windows: &[(usize, usize)], scored: &[Score
         .collect()
 }
 
+/// How the real windows' accuracy splits by test subject, and how far it can be trusted: a 95 %
+/// interval from resampling whole recordings (`metrics::cluster_bootstrap_ci95`).
+fn real_by_subject(seqs: &[Sequence], windows: &[(usize, usize)], scored: &[Scored]) -> serde_json::Value {
+    use std::collections::BTreeMap;
+    let mut subjects: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
+    let mut clips: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
+    for ((i, _), s) in windows.iter().zip(scored).filter(|(_, s)| !s.synthetic) {
+        let right = usize::from(s.predicted() == s.truth);
+        for (map, key) in [(&mut subjects, seqs[*i].subject.as_str()), (&mut clips, seqs[*i].source.as_str())] {
+            let e = map.entry(key).or_default();
+            e.0 += right;
+            e.1 += 1;
+        }
+    }
+    let groups: Vec<(usize, usize)> = clips.values().copied().collect();
+    let ci = metrics::cluster_bootstrap_ci95(&groups, 2000, 1);
+    json!({
+        "accuracy_real_ci95": ci.map(|(lo, hi)| vec![lo, hi]),
+        "real_recordings": groups.len(),
+        "accuracy_real_by_subject": subjects
+            .iter()
+            .map(|(k, (right, n))| (k.to_string(), json!({"windows": n, "right": right, "accuracy": *right as f64 / *n as f64})))
+            .collect::<serde_json::Map<_, _>>(),
+    })
+}
+
 /// Runs `eval activity`.
 pub fn run_eval(a: EvalActivityArgs) -> Result<()> {
     let model = ModelFile::load(&a.model)?;
@@ -442,6 +468,9 @@ pub fn run_eval(a: EvalActivityArgs) -> Result<()> {
     doc["confusion_png"] = json!(png.display().to_string());
     doc["pr_curves_svg"] = json!(svg.display().to_string());
     doc["errors_by_clip"] = errors_by_clip(&seqs, &windows, &int8);
+    if let serde_json::Value::Object(extra) = real_by_subject(&seqs, &windows, &int8) {
+        doc.as_object_mut().expect("the report is an object").extend(extra);
+    }
     if a.json {
         println!("{doc}");
     } else {
@@ -464,6 +493,14 @@ pub fn run_eval(a: EvalActivityArgs) -> Result<()> {
                 pc["recall"].as_f64().unwrap_or(0.0),
                 pc["f1"].as_f64().unwrap_or(0.0),
                 doc["confusion"][c].as_array().map_or(0, |r| r.iter().filter_map(|v| v.as_u64()).sum::<u64>())
+            );
+        }
+        if let Some(ci) = doc["accuracy_real_ci95"].as_array() {
+            println!(
+                "  real windows: 95 % interval {:.1}-{:.1} % (resampling {} recordings)",
+                ci[0].as_f64().unwrap_or(0.0) * 100.0,
+                ci[1].as_f64().unwrap_or(0.0) * 100.0,
+                doc["real_recordings"]
             );
         }
         println!("wrote {} and {}", png.display(), svg.display());
