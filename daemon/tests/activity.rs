@@ -210,17 +210,24 @@ fn eval_activity_cli_json_and_bad_model_file() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("bad.postcard") && err.contains("corrupt model file"), "{err}");
     assert!(out.stdout.is_empty());
-    // Training variants with the random split would put a variant of a test window in training.
+    // Training variants with the random split would put a variant of a test window in training,
+    // and the random split has no validation subjects to refit on.
     if cfg!(feature = "train") {
-        let out = std::process::Command::new(bin)
-            .args(["train", "--data", "msr:/nonexistent", "--augment", "2", "--split", "random", "--out"])
-            .arg(tmp.path().join("never.postcard"))
-            .output()
-            .unwrap();
-        assert_eq!(out.status.code(), Some(1));
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains("--augment needs --split subject"), "{err}");
-        assert!(!tmp.path().join("never.postcard").exists());
+        for (flags, message) in [
+            (&["--augment", "2"][..], "--augment needs --split subject"),
+            (&["--refit"][..], "--refit needs --split subject"),
+        ] {
+            let out = std::process::Command::new(bin)
+                .args(["train", "--data", "msr:/nonexistent", "--split", "random", "--out"])
+                .arg(tmp.path().join("never.postcard"))
+                .args(flags)
+                .output()
+                .unwrap();
+            assert_eq!(out.status.code(), Some(1));
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert!(err.contains(message), "{err}");
+            assert!(!tmp.path().join("never.postcard").exists());
+        }
     }
     let Some(msr) = shared("msr-action3d") else { return };
     let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/models/activity-3d.postcard");

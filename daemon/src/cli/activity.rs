@@ -77,6 +77,11 @@ pub struct TrainArgs {
     /// and split of `--seed`: how much a model moves with its seed, measured on the same test.
     #[arg(long)]
     pub train_seed: Option<u64>,
+    /// Train on the validation subjects too (their clips and, with `--augment`, their variants),
+    /// for exactly `--epochs` epochs, the last one kept: a refit once a run with validation has
+    /// chosen the epoch count. The test subjects stay held out. Needs `--split subject`.
+    #[arg(long)]
+    pub refit: bool,
     /// Threads for the data preparation.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
@@ -112,13 +117,18 @@ pub fn run_ensemble(a: EnsembleArgs) -> Result<()> {
         ModelFile::ensemble(&parts, command).map_err(|e| anyhow::anyhow!("{e} (models: {})", names.join(", ")))?;
     model.save(&a.out)?;
     let size = std::fs::metadata(&a.out).map(|m| m.len()).unwrap_or(0);
+    // A member refitted on its validation subjects (`train --refit`) has no validation figure.
+    let validation = if model.members.iter().all(|m| m.provenance.val_accuracy > 0.0) {
+        format!("validation accuracy {:.1} % (members' mean)", model.provenance.val_accuracy * 100.0)
+    } else {
+        "no validation figure (a member was refitted on its validation subjects)".to_owned()
+    };
     println!(
-        "{}: {} members ({:?}, {} units), {size} bytes; validation accuracy {:.1} % (members' mean)",
+        "{}: {} members ({:?}, {} units), {size} bytes; {validation}",
         a.out.display(),
         model.members.len(),
         model.input,
         model.hidden,
-        model.provenance.val_accuracy * 100.0
     );
     Ok(())
 }
@@ -244,13 +254,34 @@ pub fn run_train(a: TrainArgs) -> Result<()> {
     if a.augment > 0 && a.split != SplitKind::Subject {
         bail!("--augment needs --split subject: with the random split a variant of a test window would be trained on");
     }
+    if a.refit && a.split != SplitKind::Subject {
+        bail!("--refit needs --split subject: it adds the validation subjects, which the random split does not have");
+    }
     let t0 = Instant::now();
     let (clips, mut seqs, report) =
         load_and_prepare(&a.data, &a.cameras, a.placements, a.seed, a.threads, cache(&a.cache), true)?;
     let mut split = split_of(a.split, &seqs, a.seed);
+    let subjects = |w: &[(usize, usize)], seqs: &[Sequence]| -> std::collections::BTreeSet<String> {
+        w.iter().map(|(i, _)| seqs[*i].subject.clone()).collect()
+    };
+    let (train_subjects, val_subjects, test_subjects) =
+        (subjects(&split.train, &seqs), subjects(&split.val, &seqs), subjects(&split.test, &seqs));
     if a.augment > 0 {
-        let added = add_variants(&a, &clips, &mut seqs, &mut split)?;
+        // Of the training subjects only; the same variants with and without --refit.
+        let held_out = val_subjects.union(&test_subjects).cloned().collect();
+        let added = add_variants(&a, &clips, &mut seqs, &mut split, &held_out, a.seed)?;
         tracing::info!(sequences = added, "training variants added");
+    }
+    if a.refit {
+        if a.augment > 0 {
+            // The validation subjects' own variants, from a stream of their own.
+            let held_out = train_subjects.union(&test_subjects).cloned().collect();
+            let added = add_variants(&a, &clips, &mut seqs, &mut split, &held_out, a.seed.wrapping_add(1))?;
+            tracing::info!(sequences = added, "validation subjects' variants added (refit)");
+        }
+        let val = std::mem::take(&mut split.val);
+        tracing::info!(windows = val.len(), subjects = ?val_subjects, "validation windows trained on (refit)");
+        split.train.extend(val);
     }
     let prep_s = t0.elapsed().as_secs_f64();
     let stride = a.train_stride.max(1);
@@ -325,7 +356,7 @@ pub fn run_train(a: TrainArgs) -> Result<()> {
         println!("{doc}");
     } else {
         println!(
-            "model {} ({} bytes, {} units): test accuracy {:.1} % int8 / {:.1} % float on {} windows ({} real: {:.1} %); best epoch {} of {}; val {:.1} %",
+            "model {} ({} bytes, {} units): test accuracy {:.1} % int8 / {:.1} % float on {} windows ({} real: {:.1} %); {}",
             a.out.display(),
             size,
             a.hidden,
@@ -334,29 +365,37 @@ pub fn run_train(a: TrainArgs) -> Result<()> {
             int8.len(),
             doc["test"]["real_windows"],
             doc["test"]["accuracy_real"].as_f64().unwrap_or(0.0) * 100.0,
-            trained.best_epoch,
-            trained.epochs_run,
-            trained.val_accuracy * 100.0
+            if a.refit {
+                format!("{} epochs on the training and validation subjects (refit, no validation)", trained.epochs_run)
+            } else {
+                format!(
+                    "best epoch {} of {}; val {:.1} %",
+                    trained.best_epoch,
+                    trained.epochs_run,
+                    trained.val_accuracy * 100.0
+                )
+            }
         );
     }
     Ok(())
 }
 
-/// Adds `a.augment` variants of every clip of a training subject (not validation, not test), seen
-/// like the originals (placements, camera counts), to `seqs` and their windows to `split.train`.
-/// Returns how many sequences were added.
+/// Adds `a.augment` variants of every clip of a subject not in `held_out` (at first the validation
+/// and test subjects), seen like the originals (placements, camera counts), to `seqs` and their
+/// windows to `split.train`. Returns how many sequences were added.
 #[cfg(feature = "train")]
 fn add_variants(
     a: &TrainArgs,
     clips: &[LabelledClip],
     seqs: &mut Vec<Sequence>,
     split: &mut dataset::Split,
+    held_out: &std::collections::BTreeSet<String>,
+    seed: u64,
 ) -> Result<usize> {
-    let held_out: std::collections::BTreeSet<&str> =
-        split.val.iter().chain(&split.test).map(|(i, _)| seqs[*i].subject.as_str()).collect();
-    let variants = crate::activity::augment::training_variants(clips, &held_out, a.augment, a.seed);
+    let held_out: std::collections::BTreeSet<&str> = held_out.iter().map(String::as_str).collect();
+    let variants = crate::activity::augment::training_variants(clips, &held_out, a.augment, seed);
     let first = seqs.len();
-    let like = PrepConfig { cameras: 0, placements: a.placements, seed: a.seed ^ 0xA06 };
+    let like = PrepConfig { cameras: 0, placements: a.placements, seed: seed ^ 0xA06 };
     let cache_dir = cache(&a.cache);
     seqs.extend(prepare_per_count(&a.data, &variants, &a.cameras, like, a.threads, cache_dir, "training variants")?);
     for (i, s) in seqs.iter().enumerate().skip(first) {
