@@ -435,7 +435,11 @@ fn errors_by_clip(seqs: &[Sequence], windows: &[(usize, usize)], scored: &[Score
 
 /// How the real windows' accuracy splits by test subject, and how far it can be trusted: a 95 %
 /// interval from resampling whole recordings (`metrics::cluster_bootstrap_ci95`).
-fn real_by_subject(seqs: &[Sequence], windows: &[(usize, usize)], scored: &[Scored]) -> serde_json::Value {
+fn real_by_subject(
+    seqs: &[Sequence],
+    windows: &[(usize, usize)],
+    scored: &[Scored],
+) -> serde_json::Map<String, serde_json::Value> {
     use std::collections::BTreeMap;
     let mut subjects: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
     let mut clips: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
@@ -449,14 +453,17 @@ fn real_by_subject(seqs: &[Sequence], windows: &[(usize, usize)], scored: &[Scor
     }
     let groups: Vec<(usize, usize)> = clips.values().copied().collect();
     let ci = metrics::cluster_bootstrap_ci95(&groups, 2000, 1);
-    json!({
-        "accuracy_real_ci95": ci.map(|(lo, hi)| vec![lo, hi]),
-        "real_recordings": groups.len(),
-        "accuracy_real_by_subject": subjects
-            .iter()
-            .map(|(k, (right, n))| (k.to_string(), json!({"windows": n, "right": right, "accuracy": *right as f64 / *n as f64})))
-            .collect::<serde_json::Map<_, _>>(),
-    })
+    let by_subject: serde_json::Map<_, _> = subjects
+        .iter()
+        .map(|(k, (right, n))| {
+            (k.to_string(), json!({"windows": n, "right": right, "accuracy": *right as f64 / *n as f64}))
+        })
+        .collect();
+    serde_json::Map::from_iter([
+        ("accuracy_real_ci95".to_owned(), json!(ci.map(|(lo, hi)| vec![lo, hi]))),
+        ("real_recordings".to_owned(), json!(groups.len())),
+        ("accuracy_real_by_subject".to_owned(), by_subject.into()),
+    ])
 }
 
 /// Runs `eval activity`.
@@ -507,9 +514,7 @@ pub fn run_eval(a: EvalActivityArgs) -> Result<()> {
     doc["confusion_png"] = json!(png.display().to_string());
     doc["pr_curves_svg"] = json!(svg.display().to_string());
     doc["errors_by_clip"] = errors_by_clip(&seqs, &windows, &int8);
-    if let serde_json::Value::Object(extra) = real_by_subject(&seqs, &windows, &int8) {
-        doc.as_object_mut().expect("the report is an object").extend(extra);
-    }
+    doc.as_object_mut().expect("the report is an object").extend(real_by_subject(&seqs, &windows, &int8));
     if a.json {
         println!("{doc}");
     } else {
